@@ -1,0 +1,91 @@
+cmake_minimum_required(VERSION 3.25)
+project(gmmx VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "Communication-efficient 3D exploration with Gaussian mixture model maps")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(GMMX_WITH_OPENCL "Build the OpenCL backend (needs an ICD loader and opencl.hpp)" ON)
+option(GMMX_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(GMMX_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(GMMX_NATIVE "Compile for the build machine's CPU (-march=native) so the fallback uses AVX2/AVX-512" ON)
+option(GMMX_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GmmxTargets)
+include(GmmxEmbedKernels)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(TBB REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(embree 3 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nanoflann REQUIRED)
+find_package(octomap REQUIRED)
+find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
+find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED)
+
+if(GMMX_WITH_OPENCL)
+  find_package(OpenCL 1.2 REQUIRED)
+  find_path(OPENCL_HPP_INCLUDE_DIR CL/opencl.hpp REQUIRED)
+endif()
+
+# kernels/: device code and per-element math shared by OpenCL C and C++.
+add_library(gmmx_kernels INTERFACE)
+target_include_directories(gmmx_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR} ${RANDOM123_INCLUDE_DIR})
+file(GLOB GMMX_CL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cl)
+file(GLOB GMMX_CL_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.h)
+gmmx_embed_kernels(gmmx_kernel_sources
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp
+  SOURCES ${GMMX_CL_SOURCES} ${GMMX_CL_HEADERS})
+
+# fallback/: CPU bodies of every kernel.
+file(GLOB GMMX_FALLBACK_SOURCES CONFIGURE_DEPENDS fallback/*.cpp)
+add_library(gmmx_fallback STATIC ${GMMX_FALLBACK_SOURCES})
+target_link_libraries(gmmx_fallback PUBLIC gmmx_kernels Eigen3::Eigen TBB::tbb OpenMP::OpenMP_CXX)
+gmmx_set_target_properties(gmmx_fallback)
+
+# runtime/: kernel API, backend selection, OpenCL context and program cache, thread budget, timers.
+file(GLOB GMMX_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
+add_library(gmmx_runtime STATIC ${GMMX_RUNTIME_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp)
+target_link_libraries(gmmx_runtime PUBLIC gmmx_kernels Eigen3::Eigen TBB::tbb Threads::Threads
+                                   PRIVATE gmmx_fallback)
+if(GMMX_WITH_OPENCL)
+  target_compile_definitions(gmmx_runtime PUBLIC GMMX_HAVE_OPENCL=1
+    CL_HPP_TARGET_OPENCL_VERSION=120 CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS=1
+    CL_TARGET_OPENCL_VERSION=120)
+  target_include_directories(gmmx_runtime PRIVATE ${OPENCL_HPP_INCLUDE_DIR})
+  target_link_libraries(gmmx_runtime PRIVATE OpenCL::OpenCL)
+endif()
+target_compile_definitions(gmmx_runtime PRIVATE GMMX_RANDOM123_INCLUDE_DIR="${RANDOM123_INCLUDE_DIR}")
+gmmx_set_target_properties(gmmx_runtime)
+
+# pipeline/: the system. It sees runtime/ only.
+file(GLOB_RECURSE GMMX_PIPELINE_SOURCES CONFIGURE_DEPENDS pipeline/*.cpp)
+add_library(gmmx_pipeline STATIC ${GMMX_PIPELINE_SOURCES})
+target_link_libraries(gmmx_pipeline PUBLIC gmmx_runtime Eigen3::Eigen TBB::tbb nlohmann_json::nlohmann_json
+                                    PRIVATE embree nanoflann::nanoflann ${OCTOMAP_LIBRARIES} ZLIB::ZLIB)
+target_include_directories(gmmx_pipeline PRIVATE ${OCTOMAP_INCLUDE_DIRS})
+target_compile_definitions(gmmx_pipeline PRIVATE GMMX_VERSION_STRING="${PROJECT_VERSION}")
+gmmx_set_target_properties(gmmx_pipeline)
+
+# tools/: the gmmx command line.
+file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)
+add_executable(gmmx ${GMMX_CLI_SOURCES})
+target_link_libraries(gmmx PRIVATE gmmx_pipeline CLI11::CLI11 nlohmann_json::nlohmann_json)
+gmmx_set_target_properties(gmmx)
+
+if(GMMX_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GMMX_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

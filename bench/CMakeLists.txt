@@ -1,0 +1,15 @@
+find_package(benchmark REQUIRED)
+find_package(Armadillo REQUIRED)
+
+# One executable per bench/bench_*.cpp. Each pairs gmmx with its baseline on identical inputs.
+file(GLOB GMMX_BENCH_SOURCES CONFIGURE_DEPENDS bench_*.cpp)
+foreach(src IN LISTS GMMX_BENCH_SOURCES)
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE gmmx_pipeline benchmark::benchmark ${ARMADILLO_LIBRARIES}
+                        ${OCTOMAP_LIBRARIES} embree)
+  target_include_directories(${name} PRIVATE ${ARMADILLO_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS}
+                             ${PROJECT_SOURCE_DIR}/tests)
+  target_compile_definitions(${name} PRIVATE GMMX_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+  gmmx_set_target_properties(${name})
+endforeach()

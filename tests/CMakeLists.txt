@@ -1,0 +1,37 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# tests/reference/: slow, obviously correct double-precision implementations.
+file(GLOB GMMX_REFERENCE_SOURCES CONFIGURE_DEPENDS reference/*.cpp)
+if(GMMX_REFERENCE_SOURCES)
+  add_library(gmmx_reference STATIC ${GMMX_REFERENCE_SOURCES})
+  target_link_libraries(gmmx_reference PUBLIC gmmx_pipeline Eigen3::Eigen)
+  target_include_directories(gmmx_reference PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  gmmx_set_target_properties(gmmx_reference)
+else()
+  add_library(gmmx_reference INTERFACE)
+endif()
+
+# Shared test helpers (backend parameterisation, data paths).
+add_library(gmmx_test_support STATIC support/test_support.cpp)
+target_link_libraries(gmmx_test_support PUBLIC gmmx_pipeline GTest::gtest)
+target_include_directories(gmmx_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(gmmx_test_support PUBLIC
+  GMMX_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  GMMX_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
+  GMMX_PYTHON="/usr/bin/python3"
+  GMMX_CLI="$<TARGET_FILE:gmmx>")
+gmmx_set_target_properties(gmmx_test_support)
+
+# One executable per tests/test_*.cpp, so each suite builds and runs on its own.
+file(GLOB GMMX_TEST_SOURCES CONFIGURE_DEPENDS test_*.cpp)
+foreach(src IN LISTS GMMX_TEST_SOURCES)
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE gmmx_test_support gmmx_reference gmmx_pipeline
+                        GTest::gtest GTest::gtest_main ${OCTOMAP_LIBRARIES} embree)
+  target_include_directories(${name} PRIVATE ${OCTOMAP_INCLUDE_DIRS})
+  add_dependencies(${name} gmmx)
+  gmmx_set_target_properties(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endforeach()
