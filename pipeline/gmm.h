@@ -42,4 +42,13 @@ struct GaussianComponent {
 };
 static_assert(sizeof(GaussianComponent) == 10 * sizeof(float), "wire layout: 10 float32 per component");
 
+/// A mixture in the world (or sensor) frame with the support size it was fitted on.
+struct Gmm {
+  std::vector<GaussianComponent> components;
+  std::uint64_t support = 0;  ///< N, number of points the mixture was fitted on (Eq. 5)
+
+  std::size_t size() const { return components.size(); }
+  bool empty() const { return components.empty(); }
+};
+
 }  // namespace gmmx
