@@ -1,0 +1,122 @@
+#!/usr/bin/python3
+"""Plots of one exploration run (gmmx explore --out DIR), as PNG and SVG in DIR/plots/.
+
+  entropy.{png,svg}      map entropy over time (paper Fig. 7a-b)
+  data.{png,svg}         cumulative data transferred, log axis (Figs. 7d, 10b)
+  bitrate.{png,svg}      bit rate per second, log axis, Mars link bounds 500 and 32,000 bit/s (Fig. 10c)
+
+Reads DIR/metrics.csv (columns t, entropy_nats, explored_m3, bytes_sent first) and, when present,
+DIR/summary.json. Usage: plot_run.py DIR [DIR ...] (several runs are overlaid, labelled by mode).
+"""
+import csv
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+MARS_LINK_BPS = (500.0, 32000.0)  # Mars-to-Earth direct link, paper Section I
+
+
+def read_metrics(path):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise SystemExit(f"{path}: no rows")
+    for key in ("t", "entropy_nats", "explored_m3", "bytes_sent"):
+        if key not in rows[0]:
+            raise SystemExit(f"{path}: missing column {key}")
+    cols = {k: [float(r[k]) for r in rows] for k in rows[0].keys() if k}
+    return cols
+
+
+def label_of(run_dir):
+    summary = os.path.join(run_dir, "summary.json")
+    if os.path.exists(summary):
+        with open(summary) as f:
+            s = json.load(f)
+        return s.get("mode", os.path.basename(run_dir)).upper()
+    return os.path.basename(os.path.normpath(run_dir))
+
+
+def bitrate(t, cum_bytes):
+    """Bits per second in 1 s bins from cumulative bytes sampled at times t."""
+    out_t, out_r = [], []
+    for i in range(1, len(t)):
+        dt = t[i] - t[i - 1]
+        if dt <= 0:
+            continue
+        out_t.append(t[i])
+        out_r.append(8.0 * (cum_bytes[i] - cum_bytes[i - 1]) / dt)
+    return out_t, out_r
+
+
+def save(fig, out_dir, name):
+    for ext in ("png", "svg"):
+        fig.savefig(os.path.join(out_dir, f"{name}.{ext}"), dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_runs(run_dirs, out_dir):
+    os.makedirs(out_dir, exist_ok=True)
+    runs = [(label_of(d), read_metrics(os.path.join(d, "metrics.csv"))) for d in run_dirs]
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, m in runs:
+        ax.plot(m["t"], m["entropy_nats"], label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("map entropy (nats)")
+    ax.set_title("Map entropy")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    save(fig, out_dir, "entropy")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, m in runs:
+        t = [x for x, b in zip(m["t"], m["bytes_sent"]) if b > 0]
+        b = [x for x in m["bytes_sent"] if x > 0]
+        ax.plot(t, b, label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("cumulative data transferred (bytes)")
+    ax.set_title("Data transferred")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    save(fig, out_dir, "data")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, m in runs:
+        t, r = bitrate(m["t"], m["bytes_sent"])
+        pts = [(a, b) for a, b in zip(t, r) if b > 0]
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label, linewidth=0.8)
+    for bound in MARS_LINK_BPS:
+        ax.axhline(bound, color="k", linestyle="--", linewidth=1)
+    ax.text(0.01, MARS_LINK_BPS[0], "500 bit/s", va="bottom", transform=ax.get_yaxis_transform())
+    ax.text(0.01, MARS_LINK_BPS[1], "32,000 bit/s", va="bottom", transform=ax.get_yaxis_transform())
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("bit rate (bit/s)")
+    ax.set_title("Bit rate with Mars link bounds")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    save(fig, out_dir, "bitrate")
+
+
+def main(argv):
+    if len(argv) < 2:
+        raise SystemExit(__doc__)
+    run_dirs = argv[1:]
+    for d in run_dirs:
+        if not os.path.exists(os.path.join(d, "metrics.csv")):
+            raise SystemExit(f"{d}: no metrics.csv (is it a gmmx explore output directory?)")
+    out_dir = os.path.join(run_dirs[0], "plots")
+    plot_runs(run_dirs, out_dir)
+    print(f"plots written to {out_dir}")
+
+
+if __name__ == "__main__":
+    main(sys.argv)
