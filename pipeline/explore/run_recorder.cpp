@@ -1,0 +1,68 @@
+#include "pipeline/explore/run_recorder.h"
+
+#include <filesystem>
+#include <stdexcept>
+
+namespace gmmx {
+
+nlohmann::json to_json(const RunSummary& s) {
+  return nlohmann::json{{"mode", s.mode},
+                        {"world", s.world},
+                        {"seed", s.seed},
+                        {"start", s.start},
+                        {"duration_s", s.duration_s},
+                        {"bytes_sent", s.bytes_sent},
+                        {"bytes_raw", s.bytes_raw},
+                        {"entropy_start_nats", s.entropy_start_nats},
+                        {"entropy_end_nats", s.entropy_end_nats},
+                        {"explored_m3", s.explored_m3},
+                        {"collisions", s.collisions},
+                        {"min_clearance_m", s.min_clearance_m},
+                        {"distance_travelled_m", s.distance_travelled_m},
+                        {"keyframes", s.keyframes},
+                        {"plans", s.plans},
+                        {"wall_s", s.wall_s},
+                        {"backend", s.backend},
+                        {"stage_profile", s.stage_profile}};
+}
+
+namespace {
+std::ofstream open_or_throw(const std::filesystem::path& p) {
+  std::ofstream f(p);
+  if (!f) throw std::runtime_error("cannot write " + p.string());
+  f.precision(10);
+  return f;
+}
+}  // namespace
+
+RunRecorder::RunRecorder(const std::string& out_dir) : dir_(out_dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) throw std::runtime_error("cannot create output directory " + out_dir + ": " + ec.message());
+  trajectory_ = open_or_throw(std::filesystem::path(out_dir) / "trajectory.csv");
+  metrics_ = open_or_throw(std::filesystem::path(out_dir) / "metrics.csv");
+  trajectory_ << "t,x,y,z,yaw,vx,vy,vz,clearance_m\n";
+  metrics_ << "t,entropy_nats,explored_m3,bytes_sent,bytes_raw,keyframes,components\n";
+}
+
+void RunRecorder::trajectory(const TrajectorySample& s) {
+  trajectory_ << s.t << ',' << s.x << ',' << s.y << ',' << s.z << ',' << s.yaw << ',' << s.vx << ',' << s.vy << ','
+              << s.vz << ',' << s.clearance_m << '\n';
+}
+
+void RunRecorder::metrics(const MetricsSample& s) {
+  metrics_ << s.t << ',' << s.entropy_nats << ',' << s.explored_m3 << ',' << s.bytes_sent << ',' << s.bytes_raw << ','
+           << s.keyframes << ',' << s.components << '\n';
+  metrics_.flush();
+  trajectory_.flush();
+}
+
+void RunRecorder::summary(const RunSummary& s) {
+  trajectory_.flush();
+  metrics_.flush();
+  auto f = open_or_throw(std::filesystem::path(dir_) / "summary.json");
+  f << to_json(s).dump(2) << '\n';
+  if (!f) throw std::runtime_error("cannot write " + dir_ + "/summary.json");
+}
+
+}  // namespace gmmx

@@ -1,0 +1,75 @@
+#pragma once
+// The files of one exploration run, an interface scripts rely on (tools/scripts/plot_run.py,
+// report.py): names and leading columns are fixed.
+//
+//   trajectory.csv  t, x, y, z, yaw (world frame), then vx, vy, vz, clearance_m; every sensor tick (10 Hz)
+//   metrics.csv     t, entropy_nats, explored_m3, bytes_sent, then bytes_raw, keyframes, components; 1 Hz
+//   summary.json    mode, duration_s, bytes_sent, entropy_start_nats, entropy_end_nats, collisions,
+//                   min_clearance_m, and more (see RunSummary)
+
+#include <cstdint>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace gmmx {
+
+struct TrajectorySample {
+  double t = 0.0;
+  double x = 0.0, y = 0.0, z = 0.0, yaw = 0.0;
+  double vx = 0.0, vy = 0.0, vz = 0.0;
+  double clearance_m = 0.0;
+};
+
+struct MetricsSample {
+  double t = 0.0;
+  double entropy_nats = 0.0;
+  double explored_m3 = 0.0;
+  std::uint64_t bytes_sent = 0;
+  std::uint64_t bytes_raw = 0;
+  std::uint64_t keyframes = 0;
+  std::uint64_t components = 0;
+};
+
+struct RunSummary {
+  std::string mode;
+  std::string world;
+  std::uint64_t seed = 0;
+  int start = -1;
+  double duration_s = 0.0;
+  std::uint64_t bytes_sent = 0;
+  std::uint64_t bytes_raw = 0;
+  double entropy_start_nats = 0.0;
+  double entropy_end_nats = 0.0;
+  double explored_m3 = 0.0;
+  int collisions = 0;
+  double min_clearance_m = 0.0;
+  double distance_travelled_m = 0.0;
+  std::uint64_t keyframes = 0;
+  std::uint64_t plans = 0;
+  double wall_s = 0.0;
+  std::string backend;
+  nlohmann::json stage_profile = nlohmann::json::array();  ///< [{name, calls, mean_s, p95_s, total_s}]
+};
+
+nlohmann::json to_json(const RunSummary& s);
+
+/// Streams the CSVs as the run goes (flushed every metrics row) and writes summary.json at the end.
+/// Throws std::runtime_error if a file cannot be written.
+class RunRecorder {
+ public:
+  explicit RunRecorder(const std::string& out_dir);
+  void trajectory(const TrajectorySample& s);
+  void metrics(const MetricsSample& s);
+  void summary(const RunSummary& s);
+  const std::string& dir() const { return dir_; }
+
+ private:
+  std::string dir_;
+  std::ofstream trajectory_;
+  std::ofstream metrics_;
+};
+
+}  // namespace gmmx
