@@ -1,0 +1,126 @@
+#pragma once
+// The occupancy-grid (OG) baseline of Section VI: raw scans ray traced (runtime/raytrace.h) into a
+// global sparse log-odds grid, the map the robot would transmit, and into the local grid; each
+// scan's changeset (the voxels whose log-odds changed, 4 float32 each: x, y, z, log-odds) is what
+// the link carries (serialised by pipeline/map/link.h).
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pipeline/map/grid_view.h"
+#include "pipeline/map/local_grid.h"
+#include "pipeline/map/scan_rays.h"
+#include "pipeline/types.h"
+#include "runtime/raytrace.h"
+
+namespace gmmx {
+
+namespace rt {
+class Runtime;
+}
+
+/// One changed voxel of a changeset: its centre (world metres) and its new log-odds.
+struct ChangedVoxel {
+  Eigen::Vector3f center;
+  float log_odds = 0.0f;
+};
+using Changeset = std::vector<ChangedVoxel>;
+
+/// A global sparse log-odds grid on the world lattice (cell boundaries at k * resolution_m, as
+/// OctoMap's keys and LocalGrid's default lattice): a hash map of 16^3-cell blocks.
+class SparseLogOddsGrid {
+ public:
+  static constexpr int kBlockEdge = 16;  ///< cells per block edge: 4096 cells, 16 KiB of log-odds + 4 KiB flags
+  static constexpr int kBlockCells = kBlockEdge * kBlockEdge * kBlockEdge;
+
+  explicit SparseLogOddsGrid(float resolution_m = 0.2f, rt::LogOddsParams params = {});
+
+  float resolution_m() const { return resolution_m_; }
+  const rt::LogOddsParams& params() const { return params_; }
+  /// Lattice key of the cell containing p (floor(p / resolution)).
+  Eigen::Vector3i key_of(const Eigen::Vector3f& p_W) const;
+  Eigen::Vector3f center_of(const Eigen::Vector3i& key) const;
+
+  /// Log-odds of a key, nullopt when unknown.
+  std::optional<float> log_odds(const Eigen::Vector3i& key) const;
+  /// Applies one update (hit if occupied, else miss; unknown starts at 0; clamped). Returns true if
+  /// the stored log-odds changed (a newly known cell always counts as changed).
+  bool update(const Eigen::Vector3i& key, bool occupied, float* new_log_odds = nullptr);
+
+  std::size_t known_cells() const { return known_; }
+  std::size_t block_count() const { return blocks_.size(); }
+  /// Calls f(key, log_odds) for every known cell (block order unspecified).
+  template <class F>
+  void for_each_known(F&& f) const {
+    for (const auto& [bkey, block] : blocks_) {
+      for (int i = 0; i < kBlockCells; ++i) {
+        if (!block->known[static_cast<std::size_t>(i)]) continue;
+        const Eigen::Vector3i local(i % kBlockEdge, (i / kBlockEdge) % kBlockEdge, i / (kBlockEdge * kBlockEdge));
+        f(Eigen::Vector3i(bkey * kBlockEdge + local), block->log_odds[static_cast<std::size_t>(i)]);
+      }
+    }
+  }
+  void clear();
+
+ private:
+  struct Block {
+    std::array<float, kBlockCells> log_odds{};
+    std::array<std::uint8_t, kBlockCells> known{};
+  };
+  struct KeyHash {
+    std::size_t operator()(const Eigen::Vector3i& k) const;
+  };
+  static Eigen::Vector3i block_of(const Eigen::Vector3i& key);
+
+  float resolution_m_;
+  rt::LogOddsParams params_;
+  std::unordered_map<Eigen::Vector3i, std::unique_ptr<Block>, KeyHash> blocks_;
+  std::size_t known_ = 0;
+};
+
+struct OgMapConfig {
+  float resolution_m = 0.2f;  ///< global map voxel; paper Sec. VI uses the local grid's 0.2 m
+  float r_max_m = 5.0f;       ///< mapping range (Sec. VI): returns beyond it are free up to it
+  double p_hit = 0.7;         ///< OctoMap defaults, as LocalGridConfig
+  double p_miss = 0.4;
+  double p_clamp_min = 0.1192;
+  double p_clamp_max = 0.971;
+};
+
+class OgMap {
+ public:
+  explicit OgMap(const OgMapConfig& config = {});
+
+  const OgMapConfig& config() const { return config_; }
+  const SparseLogOddsGrid& global() const { return global_; }
+
+  /// Ray traces a raw scan (scan_rays(frame, r_max)) into the global sparse grid, and into local
+  /// (if given; its own lattice must match) over its whole extent, and returns the changeset: every
+  /// global voxel whose log-odds changed in this scan, in ascending (z, y, x) key order.
+  Changeset insert_scan(rt::Runtime& runtime, const Frame& frame, LocalGrid* local = nullptr);
+  /// The same for rays already built (e.g. several scans in one batch, or a replay).
+  Changeset insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays, LocalGrid* local = nullptr);
+
+  /// Bytes of a changeset on the wire body: 4 float32 per voxel (Sec. VI).
+  static std::size_t payload_bytes(const Changeset& c) { return c.size() * 4 * sizeof(float); }
+  void clear() { global_.clear(); }
+
+ private:
+  OgMapConfig config_;
+  SparseLogOddsGrid global_;
+  std::vector<std::uint32_t> marks_;
+};
+
+/// The dense window (on the world lattice at resolution_m) that covers a batch's rays after
+/// max_range_m clipping (max_range_m <= 0: no clipping), with one cell of margin; used to trace
+/// into sparse or bounded stores. dims are at least 1.
+rt::RayGrid ray_window(const rt::RayBatch& batch, float resolution_m, float max_range_m);
+
+}  // namespace gmmx
