@@ -1,0 +1,23 @@
+#pragma once
+// CPU body of the batched ray-tracing kernel (runtime/raytrace.h): pass 1 traces rays in parallel
+// (TBB, inside the caller's ThreadBudget) into per-thread masks that are OR-reduced (no atomics, so
+// the result is the same for any thread count); pass 2 applies the updates word-parallel with SIMD.
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "runtime/raytrace.h"
+
+namespace gmmx::fallback {
+
+/// Inputs already validated by runtime/raytrace.cpp. boxes: clipped to the grid, non-empty.
+/// group_begin: G + 1 offsets, or empty with G == N (one origin per ray).
+void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::RayGrid& grid,
+                   std::span<const rt::CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks);
+
+/// Applies marks to the arrays and returns (cells free, cells occupied).
+rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
+                                 const rt::LogOddsParams& params);
+
+}  // namespace gmmx::fallback

@@ -1,0 +1,75 @@
+// OpenCL host code of the batched ray-tracing kernel: pass 1 (kernels/raytrace.cl raytrace_mark).
+#ifdef GMMX_HAVE_OPENCL
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+#include "runtime/opencl_context.h"
+#include "runtime/raytrace.h"
+
+namespace gmmx::rt {
+
+void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
+                 std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
+  const std::size_t words = mark_word_count(grid);
+  const std::size_t n = batch.ray_count();
+  marks.assign(words, 0u);
+  if (n == 0 || boxes.empty()) return;
+  try {
+    cl::Kernel k = ctx.kernel("raytrace.cl", "raytrace_mark");
+    const cl::Context& c = ctx.context();
+    std::vector<cl_int> box_ints;
+    for (const CellBox& b : boxes) {
+      for (int a = 0; a < 3; ++a) box_ints.push_back(b.lo[a]);
+      for (int a = 0; a < 3; ++a) box_ints.push_back(b.hi[a]);
+    }
+    const std::uint32_t one_group[2] = {0u, static_cast<std::uint32_t>(n)};
+    const bool per_ray = group_begin.empty();
+    const std::uint32_t* gb = per_ray ? one_group : group_begin.data();
+    const std::size_t gb_size = per_ray ? 2 : group_begin.size();
+    // Read-only inputs are copied at creation (CL_MEM_COPY_HOST_PTR), so the caller's spans are not
+    // retained past the call.
+    auto ro = [&](const void* p, std::size_t bytes) {
+      return cl::Buffer(c, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes, const_cast<void*>(p));
+    };
+    cl::Buffer origins = ro(batch.origins_m.data(), batch.origins_m.size_bytes());
+    cl::Buffer ends = ro(batch.endpoints_m.data(), batch.endpoints_m.size_bytes());
+    cl::Buffer occ = ro(batch.occupied.data(), batch.occupied.size_bytes());
+    cl::Buffer groups = ro(gb, gb_size * sizeof(std::uint32_t));
+    cl::Buffer box_buf = ro(box_ints.data(), box_ints.size() * sizeof(cl_int));
+    cl::Buffer mask(c, CL_MEM_READ_WRITE, words * sizeof(cl_uint));
+
+    int a = 0;
+    k.setArg(a++, origins);
+    k.setArg(a++, ends);
+    k.setArg(a++, occ);
+    k.setArg(a++, groups);
+    k.setArg(a++, static_cast<cl_uint>(gb_size - 1));
+    k.setArg(a++, static_cast<cl_uint>(per_ray ? 1u : 0u));
+    k.setArg(a++, static_cast<cl_uint>(n));
+    k.setArg(a++, box_buf);
+    k.setArg(a++, static_cast<cl_uint>(boxes.size()));
+    k.setArg(a++, grid.origin_m.x());
+    k.setArg(a++, grid.origin_m.y());
+    k.setArg(a++, grid.origin_m.z());
+    k.setArg(a++, 1.0f / grid.resolution_m);
+    k.setArg(a++, max_range_m);
+    k.setArg(a++, static_cast<cl_int>(grid.dims.x()));
+    k.setArg(a++, static_cast<cl_int>(grid.dims.y()));
+    k.setArg(a++, mask);
+
+    auto lock = ctx.lock();
+    const cl::CommandQueue& q = ctx.queue();
+    q.enqueueFillBuffer(mask, cl_uint{0}, 0, words * sizeof(cl_uint));
+    // Rays per work-group (the global size is rounded up to it; the kernel skips the excess).
+    const std::size_t kLocal = std::clamp<std::size_t>(ctx.info().max_work_group_size, 1, 64);
+    const std::size_t global = (n + kLocal - 1) / kLocal * kLocal;
+    q.enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(global), cl::NDRange(kLocal));
+    q.enqueueReadBuffer(mask, CL_TRUE, 0, words * sizeof(cl_uint), marks.data());
+  } catch (const cl::Error& e) {
+    throw_cl_error(e);
+  }
+}
+
+}  // namespace gmmx::rt
+#endif
