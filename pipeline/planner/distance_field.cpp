@@ -1,0 +1,260 @@
+#include "pipeline/planner/distance_field.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <queue>
+#include <stdexcept>
+#include <utility>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace gmmx::planner {
+namespace {
+
+void check_dims(const Eigen::Vector3i& dims) {
+  if ((dims.array() <= 0).any()) throw std::invalid_argument("distance transform: grid dims must be positive");
+}
+
+void check_grid(const GridView& grid) {
+  check_dims(grid.spec.dims);
+  if (!(grid.spec.resolution_m > 0.0f) || !std::isfinite(grid.spec.resolution_m))
+    throw std::invalid_argument("distance field: grid resolution must be finite and positive");
+  if (!grid.log_odds || !grid.observed) throw std::invalid_argument("distance field: grid view has null arrays");
+}
+
+/// Scratch of the 1D lower-envelope transform.
+struct Envelope {
+  std::vector<int> v;      // parabola apexes
+  std::vector<double> z;   // boundaries between parabolas
+  std::vector<float> f, d;
+  explicit Envelope(int n) : v(static_cast<std::size_t>(n)), z(static_cast<std::size_t>(n) + 1),
+                             f(static_cast<std::size_t>(n)), d(static_cast<std::size_t>(n)) {}
+
+  /// d[q] = min_p (q - p)^2 + f[p] over the finite f[p] (Felzenszwalb-Huttenlocher, Alg. DT(f)).
+  /// Boundaries in double: f + q^2 are exact integers in float, their quotients are not.
+  void transform(int n) {
+    int k = -1;
+    for (int q = 0; q < n; ++q) {
+      const float fq = f[static_cast<std::size_t>(q)];
+      if (!(fq < kInfiniteDistance)) continue;
+      const double hq = static_cast<double>(fq) + static_cast<double>(q) * q;
+      double s = 0.0;
+      while (k >= 0) {
+        const int p = v[static_cast<std::size_t>(k)];
+        const double hp = static_cast<double>(f[static_cast<std::size_t>(p)]) + static_cast<double>(p) * p;
+        s = (hq - hp) / (2.0 * (q - p));
+        if (s <= z[static_cast<std::size_t>(k)]) --k;
+        else break;
+      }
+      ++k;
+      v[static_cast<std::size_t>(k)] = q;
+      z[static_cast<std::size_t>(k)] = k == 0 ? -std::numeric_limits<double>::infinity() : s;
+      z[static_cast<std::size_t>(k) + 1] = std::numeric_limits<double>::infinity();
+    }
+    if (k < 0) {
+      std::fill(d.begin(), d.begin() + n, kInfiniteDistance);
+      return;
+    }
+    k = 0;
+    for (int q = 0; q < n; ++q) {
+      while (z[static_cast<std::size_t>(k) + 1] < q) ++k;
+      const int p = v[static_cast<std::size_t>(k)];
+      const float dq = static_cast<float>(q - p);
+      d[static_cast<std::size_t>(q)] = dq * dq + f[static_cast<std::size_t>(p)];
+    }
+  }
+};
+
+}  // namespace
+
+void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out,
+                                const rt::ThreadBudget& budget) {
+  check_dims(dims);
+  if (!sites || !out) throw std::invalid_argument("distance transform: null array");
+  const int nx = dims.x(), ny = dims.y(), nz = dims.z();
+  const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
+  budget.run([&] {
+    // Pass 1 (z): 1D distance to the nearest site along z by a forward and a backward sweep, SIMD
+    // across each xy plane (contiguous), threaded over xy chunks.
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, plane, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
+      const std::size_t b = r.begin(), e = r.end();
+      {
+        float* o = out;
+        const std::uint8_t* s = sites;
+#pragma GCC ivdep
+        for (std::size_t i = b; i < e; ++i) o[i] = s[i] ? 0.0f : kInfiniteDistance;
+      }
+      for (int z = 1; z < nz; ++z) {
+        float* o = out + static_cast<std::size_t>(z) * plane;
+        const float* prev = o - plane;
+        const std::uint8_t* s = sites + static_cast<std::size_t>(z) * plane;
+#pragma GCC ivdep
+        for (std::size_t i = b; i < e; ++i) o[i] = s[i] ? 0.0f : prev[i] + 1.0f;
+      }
+      for (int z = nz - 2; z >= 0; --z) {
+        float* o = out + static_cast<std::size_t>(z) * plane;
+        const float* next = o + plane;
+#pragma GCC ivdep
+        for (std::size_t i = b; i < e; ++i) o[i] = std::min(o[i], next[i] + 1.0f);
+      }
+    });
+    // Pass 2 (x): lower envelope along contiguous x lines, of the squared z distances.
+    const std::size_t lines_x = static_cast<std::size_t>(ny) * static_cast<std::size_t>(nz);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, lines_x, 64), [&](const tbb::blocked_range<std::size_t>& r) {
+      Envelope env(nx);
+      for (std::size_t line = r.begin(); line != r.end(); ++line) {
+        float* row = out + line * static_cast<std::size_t>(nx);
+#pragma GCC ivdep
+        for (int x = 0; x < nx; ++x) env.f[static_cast<std::size_t>(x)] = row[x] * row[x];
+        env.transform(nx);
+        std::copy(env.d.begin(), env.d.begin() + nx, row);
+      }
+    });
+    // Pass 3 (y): lower envelope along y (stride nx), per z slice.
+    tbb::parallel_for(tbb::blocked_range<int>(0, nz, 1), [&](const tbb::blocked_range<int>& r) {
+      Envelope env(ny);
+      for (int z = r.begin(); z != r.end(); ++z) {
+        float* slice = out + static_cast<std::size_t>(z) * plane;
+        for (int x = 0; x < nx; ++x) {
+          for (int y = 0; y < ny; ++y)
+            env.f[static_cast<std::size_t>(y)] = slice[static_cast<std::size_t>(y) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(x)];
+          env.transform(ny);
+          for (int y = 0; y < ny; ++y)
+            slice[static_cast<std::size_t>(y) * static_cast<std::size_t>(nx) + static_cast<std::size_t>(x)] = env.d[static_cast<std::size_t>(y)];
+        }
+      }
+    });
+  });
+}
+
+float DistanceField::at_world(const Eigen::Vector3f& p) const {
+  if (!p.allFinite()) return kInfiniteDistance;
+  const Eigen::Vector3i c = spec.cell_of(p);
+  if (!spec.in_bounds(c.x(), c.y(), c.z())) return kInfiniteDistance;
+  return distance_m[spec.linear(c.x(), c.y(), c.z())];
+}
+
+namespace {
+
+DistanceField euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget) {
+  DistanceField field;
+  field.spec = spec;
+  field.distance_m.resize(spec.cell_count());
+  squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget);
+  const float res = spec.resolution_m;
+  float* d = field.distance_m.data();
+  const std::size_t n = field.distance_m.size();
+  budget.run([&] {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+#pragma GCC ivdep
+      for (std::size_t i = r.begin(); i < r.end(); ++i) d[i] = std::sqrt(d[i]) * res;
+    });
+  });
+  return field;
+}
+
+}  // namespace
+
+DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget) {
+  check_grid(grid);
+  const std::size_t n = grid.spec.cell_count();
+  std::vector<std::uint8_t> sites(n);
+  const float thr = grid.occupied_threshold_log_odds;
+  const float* lo = grid.log_odds;
+  const std::uint8_t* obs = grid.observed;
+  std::uint8_t* s = sites.data();
+  budget.run([&] {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
+#pragma GCC ivdep
+      for (std::size_t i = r.begin(); i < r.end(); ++i)
+        s[i] = static_cast<std::uint8_t>(obs[i] == 0 || lo[i] > thr);  // unknown or occupied
+    });
+  });
+  return euclidean_field(grid.spec, sites.data(), budget);
+}
+
+std::vector<std::uint8_t> frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudget& budget) {
+  check_grid(grid);
+  const GridSpec& spec = grid.spec;
+  const int nx = spec.dims.x(), ny = spec.dims.y(), nz = spec.dims.z();
+  std::vector<std::uint8_t> mask(spec.cell_count(), 0);
+  const float thr = grid.occupied_threshold_log_odds;
+  budget.run([&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, nz, 1), [&](const tbb::blocked_range<int>& r) {
+      for (int z = r.begin(); z != r.end(); ++z)
+        for (int y = 0; y < ny; ++y)
+          for (int x = 0; x < nx; ++x) {
+            const std::size_t i = spec.linear(x, y, z);
+            if (grid.observed[i] == 0 || grid.log_odds[i] > thr) continue;  // not known free
+            auto unknown = [&](int ax, int ay, int az) {
+              return spec.in_bounds(ax, ay, az) && grid.observed[spec.linear(ax, ay, az)] == 0;
+            };
+            if (!(unknown(x - 1, y, z) || unknown(x + 1, y, z) || unknown(x, y - 1, z) || unknown(x, y + 1, z) ||
+                  unknown(x, y, z - 1) || unknown(x, y, z + 1)))
+              continue;
+            if (!bounds.contains(spec.center_of(x, y, z))) continue;
+            mask[i] = 1;
+          }
+    });
+  });
+  return mask;
+}
+
+DistanceField geodesic_distance(const GridView& grid, const std::vector<std::uint8_t>& sites) {
+  check_grid(grid);
+  const GridSpec& spec = grid.spec;
+  const std::size_t n = spec.cell_count();
+  if (sites.size() != n) throw std::invalid_argument("geodesic_distance: site mask size differs from the grid");
+  const int nx = spec.dims.x(), ny = spec.dims.y(), nz = spec.dims.z();
+  const float thr = grid.occupied_threshold_log_odds;
+  auto free_cell = [&](std::size_t i) { return grid.observed[i] != 0 && !(grid.log_odds[i] > thr); };
+  DistanceField field;
+  field.spec = spec;
+  field.distance_m.assign(n, kInfiniteDistance);
+  std::vector<double> dist(n, std::numeric_limits<double>::infinity());
+  using Item = std::pair<double, std::size_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> heap;
+  for (std::size_t i = 0; i < n; ++i)
+    if (sites[i] && free_cell(i)) {
+      dist[i] = 0.0;
+      heap.emplace(0.0, i);
+    }
+  const double res = spec.resolution_m;
+  const double step[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
+  while (!heap.empty()) {
+    const auto [d, i] = heap.top();
+    heap.pop();
+    if (d > dist[i]) continue;  // stale entry
+    const int x = static_cast<int>(i % static_cast<std::size_t>(nx));
+    const int y = static_cast<int>((i / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny));
+    const int z = static_cast<int>(i / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny)));
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
+          if (order == 0 || !spec.in_bounds(x + dx, y + dy, z + dz)) continue;
+          const std::size_t j = spec.linear(x + dx, y + dy, z + dz);
+          if (!free_cell(j)) continue;
+          const double nd = d + step[order];
+          if (nd < dist[j]) {
+            dist[j] = nd;
+            heap.emplace(nd, j);
+          }
+        }
+  }
+  (void)nz;
+  for (std::size_t i = 0; i < n; ++i) field.distance_m[i] = static_cast<float>(dist[i]);
+  return field;
+}
+
+DistanceField site_distance(const GridView& grid, const std::vector<std::uint8_t>& sites, FrontierMetric metric,
+                            const rt::ThreadBudget& budget) {
+  check_grid(grid);
+  if (sites.size() != grid.spec.cell_count()) throw std::invalid_argument("site_distance: site mask size differs from the grid");
+  if (metric == FrontierMetric::Geodesic) return geodesic_distance(grid, sites);
+  return euclidean_field(grid.spec, sites.data(), budget);
+}
+
+}  // namespace gmmx::planner
