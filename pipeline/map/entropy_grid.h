@@ -58,6 +58,7 @@ class EntropyGrid {
  private:
   EntropyGridConfig config_;
   LocalGrid grid_;
+  std::int64_t entropy_units_ = 0;  ///< H in 2^-32 nats (entropy_grid.cpp: why fixed point)
   double entropy_nats_ = 0.0;
   std::size_t known_cells_ = 0;
   std::vector<std::uint32_t> marks_;

@@ -1,0 +1,217 @@
+#include "pipeline/map/local_grid.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "runtime/runtime.h"
+
+namespace gmmx {
+
+Eigen::Vector3i LocalGridConfig::dims() const {
+  Eigen::Vector3i d;
+  for (int a = 0; a < 3; ++a) {
+    d[a] = std::max(1, static_cast<int>(std::lround(static_cast<double>(size_m[a]) / static_cast<double>(resolution_m))));
+  }
+  return d;
+}
+
+void LocalGridConfig::validate() const {
+  if (!(resolution_m > 0.0f) || !std::isfinite(resolution_m)) {
+    throw std::invalid_argument("LocalGridConfig: resolution_m must be finite and > 0, got " + std::to_string(resolution_m));
+  }
+  if (!size_m.allFinite() || (size_m.array() <= 0.0f).any()) {
+    throw std::invalid_argument("LocalGridConfig: size_m must be finite and > 0 per axis");
+  }
+  if (!lattice_anchor_m.allFinite()) throw std::invalid_argument("LocalGridConfig: lattice_anchor_m is not finite");
+  if (!(p_occupied > 0.0 && p_occupied < 1.0)) {
+    throw std::invalid_argument("LocalGridConfig: p_occupied must be in (0, 1), got " + std::to_string(p_occupied));
+  }
+  (void)rt::LogOddsParams::from_probabilities(p_hit, p_miss, p_clamp_min, p_clamp_max);
+  const double cells = static_cast<double>(size_m.x() / resolution_m) * static_cast<double>(size_m.y() / resolution_m) *
+                       static_cast<double>(size_m.z() / resolution_m);
+  if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
+    throw std::invalid_argument("LocalGridConfig: more than 2^31 - 1 cells");
+  }
+}
+
+rt::LogOddsParams LocalGridConfig::log_odds_params() const {
+  return rt::LogOddsParams::from_probabilities(p_hit, p_miss, p_clamp_min, p_clamp_max);
+}
+
+namespace {
+
+Eigen::Vector3i floor_key(const Eigen::Vector3f& p, const Eigen::Vector3f& anchor, float res) {
+  Eigen::Vector3i k;
+  for (int a = 0; a < 3; ++a) {
+    const double v = std::floor((static_cast<double>(p[a]) - static_cast<double>(anchor[a])) / static_cast<double>(res));
+    if (!(std::abs(v) < 1.0e9)) throw std::invalid_argument("LocalGrid: position too far from the lattice anchor");
+    k[a] = static_cast<int>(v);
+  }
+  return k;
+}
+
+}  // namespace
+
+LocalGrid::LocalGrid(const LocalGridConfig& config, const Eigen::Vector3i& dims, const Eigen::Vector3i& origin_key)
+    : config_(config), origin_key_(origin_key) {
+  config_.validate();
+  if ((dims.array() < 1).any()) throw std::invalid_argument("LocalGrid: dims must be >= 1");
+  if (static_cast<double>(dims.x()) * dims.y() * dims.z() > static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
+    throw std::invalid_argument("LocalGrid: more than 2^31 - 1 cells");
+  }
+  params_ = config_.log_odds_params();
+  occupied_threshold_ = static_cast<float>(std::log(config_.p_occupied / (1.0 - config_.p_occupied)));
+  spec_.dims = dims;
+  spec_.resolution_m = config_.resolution_m;
+  update_spec();
+  log_odds_.assign(spec_.cell_count(), 0.0f);
+  observed_.assign(spec_.cell_count(), 0);
+}
+
+LocalGrid::LocalGrid(const LocalGridConfig& config, const Eigen::Vector3d& center_W)
+    : LocalGrid(config, (config.validate(), config.dims()), Eigen::Vector3i::Zero()) {
+  if (!center_W.allFinite()) throw std::invalid_argument("LocalGrid: non-finite centre");
+  origin_key_ = floor_key(center_W.cast<float>(), config_.lattice_anchor_m, config_.resolution_m) - spec_.dims / 2;
+  update_spec();
+}
+
+LocalGrid LocalGrid::covering(const Box& box, const LocalGridConfig& config) {
+  config.validate();
+  if (!box.min.allFinite() || !box.max.allFinite() || box.empty()) {
+    throw std::invalid_argument("LocalGrid::covering: box must be finite and non-empty");
+  }
+  const Eigen::Vector3i lo = floor_key(box.min, config.lattice_anchor_m, config.resolution_m);
+  Eigen::Vector3i hi;
+  for (int a = 0; a < 3; ++a) {
+    hi[a] = static_cast<int>(std::ceil((static_cast<double>(box.max[a]) - static_cast<double>(config.lattice_anchor_m[a])) /
+                                         static_cast<double>(config.resolution_m)));
+    hi[a] = std::max(hi[a], lo[a] + 1);
+  }
+  return LocalGrid(config, hi - lo, lo);
+}
+
+void LocalGrid::update_spec() {
+  spec_.origin = config_.lattice_anchor_m + config_.resolution_m * origin_key_.cast<float>();
+}
+
+rt::RayGrid LocalGrid::ray_grid() const { return rt::RayGrid{spec_.origin, spec_.dims, spec_.resolution_m}; }
+
+GridView LocalGrid::view() const {
+  GridView v;
+  v.spec = spec_;
+  v.log_odds = log_odds_.data();
+  v.observed = observed_.data();
+  v.occupied_threshold_log_odds = occupied_threshold_;
+  return v;
+}
+
+Eigen::Vector3i LocalGrid::key_of(const Eigen::Vector3f& p_W) const {
+  return floor_key(p_W, config_.lattice_anchor_m, config_.resolution_m);
+}
+
+Box LocalGrid::world_box(const CellBox& cells) const {
+  Box b;
+  b.min = spec_.origin + spec_.resolution_m * cells.lo.cast<float>();
+  b.max = spec_.origin + spec_.resolution_m * cells.hi.cast<float>();
+  return b;
+}
+
+std::vector<CellBox> box_difference(const CellBox& b_new, const CellBox& b_old) {
+  std::vector<CellBox> out;
+  if (b_new.empty()) return out;
+  const Eigen::Vector3i ilo = b_new.lo.cwiseMax(b_old.lo);  // intersection, per axis
+  const Eigen::Vector3i ihi = b_new.hi.cwiseMin(b_old.hi);
+  // Region still unconstrained on the axes already handled: b_new on later axes, the intersection on
+  // earlier ones.
+  CellBox base = b_new;
+  for (int a = 0; a < 3; ++a) {
+    if (ilo[a] >= ihi[a]) {  // no overlap on this axis: everything left is new
+      out.push_back(base);
+      return out;
+    }
+    if (b_new.lo[a] < ilo[a]) {  // the slab below the overlap
+      CellBox s = base;
+      s.hi[a] = ilo[a];
+      out.push_back(s);
+    }
+    if (ihi[a] < b_new.hi[a]) {  // the slab above the overlap
+      CellBox s = base;
+      s.lo[a] = ihi[a];
+      out.push_back(s);
+    }
+    base.lo[a] = ilo[a];
+    base.hi[a] = ihi[a];
+  }
+  return out;
+}
+
+std::vector<NovelBox> LocalGrid::recenter(const Eigen::Vector3d& position_W) {
+  if (!position_W.allFinite()) throw std::invalid_argument("LocalGrid::recenter: non-finite position");
+  const Eigen::Vector3i new_key = key_of(position_W.cast<float>()) - spec_.dims / 2;
+  std::vector<NovelBox> out;
+  if (new_key == origin_key_) return out;
+  const Eigen::Vector3i dims = spec_.dims;
+  const CellBox old_keys{origin_key_, origin_key_ + dims};
+  const CellBox new_keys{new_key, new_key + dims};
+
+  // Copy the overlap into the back buffers (row memcpy along x), unknown elsewhere.
+  log_odds_back_.assign(spec_.cell_count(), 0.0f);
+  observed_back_.assign(spec_.cell_count(), 0);
+  const Eigen::Vector3i ilo = new_keys.lo.cwiseMax(old_keys.lo), ihi = new_keys.hi.cwiseMin(old_keys.hi);
+  if ((ilo.array() < ihi.array()).all()) {
+    const std::size_t row = static_cast<std::size_t>(ihi.x() - ilo.x());
+    for (int kz = ilo.z(); kz < ihi.z(); ++kz) {
+      for (int ky = ilo.y(); ky < ihi.y(); ++ky) {
+        const std::size_t src = spec_.linear(ilo.x() - origin_key_.x(), ky - origin_key_.y(), kz - origin_key_.z());
+        const std::size_t dst = spec_.linear(ilo.x() - new_key.x(), ky - new_key.y(), kz - new_key.z());
+        std::memcpy(log_odds_back_.data() + dst, log_odds_.data() + src, row * sizeof(float));
+        std::memcpy(observed_back_.data() + dst, observed_.data() + src, row);
+      }
+    }
+  }
+  log_odds_.swap(log_odds_back_);
+  observed_.swap(observed_back_);
+  origin_key_ = new_key;
+  update_spec();
+
+  for (const CellBox& k : box_difference(new_keys, old_keys)) {
+    NovelBox nb;
+    nb.keys = k;
+    nb.cells = CellBox{k.lo - new_key, k.hi - new_key};
+    nb.world = world_box(nb.cells);
+    out.push_back(nb);
+  }
+  return out;
+}
+
+rt::RaytraceStats LocalGrid::insert(rt::Runtime& runtime, const rt::RayBatch& rays, std::span<const CellBox> boxes,
+                                    float max_range_m) {
+  rt::RaytraceOptions opt;
+  opt.boxes = boxes;
+  opt.max_range_m = max_range_m;
+  return rt::raytrace_insert(runtime, rays, ray_grid(), arrays(), params_, opt);
+}
+
+void LocalGrid::clear() {
+  std::fill(log_odds_.begin(), log_odds_.end(), 0.0f);
+  std::fill(observed_.begin(), observed_.end(), std::uint8_t{0});
+}
+
+void LocalGrid::clear(const CellBox& cells) {
+  const Eigen::Vector3i lo = cells.lo.cwiseMax(0), hi = cells.hi.cwiseMin(spec_.dims);
+  if ((hi.array() <= lo.array()).any()) return;
+  const std::size_t row = static_cast<std::size_t>(hi.x() - lo.x());
+  for (int z = lo.z(); z < hi.z(); ++z) {
+    for (int y = lo.y(); y < hi.y(); ++y) {
+      const std::size_t i = spec_.linear(lo.x(), y, z);
+      std::fill_n(log_odds_.data() + i, row, 0.0f);
+      std::fill_n(observed_.data() + i, row, std::uint8_t{0});
+    }
+  }
+}
+
+}  // namespace gmmx
