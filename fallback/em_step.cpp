@@ -1,0 +1,229 @@
+// CPU body of the windowed EM kernel: see fallback/em_step.h and kernels/em_step.h.
+#include "fallback/em_step.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <vector>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "kernels/em_step.h"
+
+namespace gmmx::fallback {
+namespace {
+
+/// Points per SIMD block: the float partial sums span at most this many points before they are
+/// added to the chunk's double accumulators.
+constexpr std::uint32_t kBlock = 64;
+
+/// exp(x) for x <= 0 (the max-shifted log-probabilities), written so the compiler vectorises it
+/// (libm's expf does not vectorise without -ffast-math). Cephes expf: Cody-Waite reduction by ln 2,
+/// degree-6 polynomial; within 2 ulp on [-87.3, 0], and 2^-126-ish (not 0) below -87.3, which the
+/// normalisation by the sum of at least 1 turns into a responsibility below 1e-37.
+inline float exp_nonpositive(float x) {
+  x = x < -87.3f ? -87.3f : x;
+  const float fx = std::floor(x * 1.44269504088896341f + 0.5f);
+  float r = x - fx * 0.693359375f;
+  r = r + fx * 2.12194440e-4f;
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  const float y = p * r * r + r + 1.0f;
+  const int n = static_cast<int>(fx);
+  return y * std::bit_cast<float>((n + 127) << 23);
+}
+
+/// log(x) for finite x >= 1 (the sum of max-shifted exponentials), vectorisable. Cephes logf:
+/// mantissa in [sqrt(1/2), sqrt(2)), degree-9 polynomial; within 2 ulp.
+inline float log_ge1(float x) {
+  const int bits = std::bit_cast<int>(x);
+  int e = ((bits >> 23) & 0xff) - 127;
+  float m = std::bit_cast<float>((bits & 0x007fffff) | 0x3f800000);
+  const bool big = m > 1.41421356237f;
+  m = big ? 0.5f * m : m;
+  e = big ? e + 1 : e;
+  const float f = m - 1.0f;
+  const float z = f * f;
+  float y = 7.0376836292e-2f;
+  y = y * f - 1.1514610310e-1f;
+  y = y * f + 1.1676998740e-1f;
+  y = y * f - 1.2420140846e-1f;
+  y = y * f + 1.4249322787e-1f;
+  y = y * f - 1.6668057665e-1f;
+  y = y * f + 2.0000714765e-1f;
+  y = y * f - 2.4999993993e-1f;
+  y = y * f + 3.3333331174e-1f;
+  y = y * f * z;
+  const float fe = static_cast<float>(e);
+  y = y - fe * 2.12194440e-4f;
+  y = y - 0.5f * z;
+  return f + y + fe * 0.693359375f;
+}
+
+struct Chunk {
+  std::uint32_t window;
+  std::uint32_t start;   ///< first point, relative to the window
+  std::uint32_t count;
+  std::size_t slot;      ///< offset of its partials (component_count * STAT_STRIDE + 1 doubles)
+};
+
+/// E-step and statistics of one chunk of one window: Eq. (1) per point with a max-shifted
+/// log-sum-exp, then the sums of Eqs. (2)-(4) about each component's current mean.
+void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t start, std::uint32_t count,
+                   double* stats, double* log_likelihood) {
+  const std::uint32_t M = w.component_count;
+  const float* c = a.constants + static_cast<std::size_t>(w.component_offset) * GMMX_EM_CONST_STRIDE;
+  std::vector<float> lp_storage(static_cast<std::size_t>(M) * kBlock);
+  float* lp = lp_storage.data();
+  alignas(64) float lx[kBlock];
+  alignas(64) float ly[kBlock];
+  alignas(64) float lz[kBlock];
+  alignas(64) float mx[kBlock];
+  alignas(64) float sum[kBlock];
+  alignas(64) float inv[kBlock];
+  const float cx = w.centre[0], cy = w.centre[1], cz = w.centre[2];
+  double ll = 0.0;
+
+  for (std::uint32_t b = 0; b < count; b += kBlock) {
+    const std::uint32_t nb = std::min(kBlock, count - b);
+    const std::size_t base = static_cast<std::size_t>(w.point_offset) + start + b;
+    const float* px = a.x + base;
+    const float* py = a.y + base;
+    const float* pz = a.z + base;
+#pragma omp simd aligned(lx, ly, lz : 64)
+    for (std::uint32_t p = 0; p < nb; ++p) {
+      lx[p] = px[p] - cx;
+      ly[p] = py[p] - cy;
+      lz[p] = pz[p] - cz;
+    }
+    // Eq. (1) numerators in log form.
+    for (std::uint32_t m = 0; m < M; ++m) {
+      const float* k = c + static_cast<std::size_t>(m) * GMMX_EM_CONST_STRIDE;
+      const float k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4], k5 = k[5], k6 = k[6], k7 = k[7],
+                  k8 = k[8], k9 = k[9];
+      float* row = lp + static_cast<std::size_t>(m) * kBlock;
+#pragma omp simd aligned(lx, ly, lz : 64)
+      for (std::uint32_t p = 0; p < nb; ++p)
+        row[p] = gmmx_em_log_prob(k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, lx[p], ly[p], lz[p]);
+    }
+    // Max shift.
+#pragma omp simd aligned(mx, sum : 64)
+    for (std::uint32_t p = 0; p < nb; ++p) {
+      mx[p] = lp[p];
+      sum[p] = 0.0f;
+    }
+    for (std::uint32_t m = 1; m < M; ++m) {
+      const float* row = lp + static_cast<std::size_t>(m) * kBlock;
+#pragma omp simd aligned(mx : 64)
+      for (std::uint32_t p = 0; p < nb; ++p) mx[p] = std::max(mx[p], row[p]);
+    }
+    for (std::uint32_t m = 0; m < M; ++m) {
+      float* row = lp + static_cast<std::size_t>(m) * kBlock;
+#pragma omp simd aligned(mx, sum : 64)
+      for (std::uint32_t p = 0; p < nb; ++p) {
+        const float e = exp_nonpositive(row[p] - mx[p]);
+        row[p] = e;
+        sum[p] += e;
+      }
+    }
+    // log p(x) = max + log sum exp(lp - max); 1 / sum normalises Eq. (1).
+    float ll_block = 0.0f;
+#pragma omp simd aligned(mx, sum, inv : 64) reduction(+ : ll_block)
+    for (std::uint32_t p = 0; p < nb; ++p) {
+      inv[p] = 1.0f / sum[p];
+      ll_block += mx[p] + log_ge1(sum[p]);
+    }
+    ll += static_cast<double>(ll_block);
+    // Sufficient statistics of Eqs. (2)-(4) about the current mean.
+    for (std::uint32_t m = 0; m < M; ++m) {
+      const float* row = lp + static_cast<std::size_t>(m) * kBlock;
+      const float* k = c + static_cast<std::size_t>(m) * GMMX_EM_CONST_STRIDE;
+      const float ux = k[0], uy = k[1], uz = k[2];
+      float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f, s4 = 0.0f, s5 = 0.0f, s6 = 0.0f, s7 = 0.0f, s8 = 0.0f,
+            s9 = 0.0f;
+#pragma omp simd aligned(lx, ly, lz, inv : 64) reduction(+ : s0, s1, s2, s3, s4, s5, s6, s7, s8, s9)
+      for (std::uint32_t p = 0; p < nb; ++p) {
+        const float r = row[p] * inv[p];
+        const float dx = lx[p] - ux;
+        const float dy = ly[p] - uy;
+        const float dz = lz[p] - uz;
+        const float rx = r * dx;
+        const float ry = r * dy;
+        const float rz = r * dz;
+        s0 += r;
+        s1 += rx;
+        s2 += ry;
+        s3 += rz;
+        s4 += rx * dx;
+        s5 += rx * dy;
+        s6 += rx * dz;
+        s7 += ry * dy;
+        s8 += ry * dz;
+        s9 += rz * dz;
+      }
+      double* s = stats + static_cast<std::size_t>(m) * GMMX_EM_STAT_STRIDE;
+      s[0] += static_cast<double>(s0);
+      s[1] += static_cast<double>(s1);
+      s[2] += static_cast<double>(s2);
+      s[3] += static_cast<double>(s3);
+      s[4] += static_cast<double>(s4);
+      s[5] += static_cast<double>(s5);
+      s[6] += static_cast<double>(s6);
+      s[7] += static_cast<double>(s7);
+      s[8] += static_cast<double>(s8);
+      s[9] += static_cast<double>(s9);
+    }
+  }
+  *log_likelihood = ll;
+}
+
+}  // namespace
+
+void em_step(const EmStepArgs& a) {
+  // Fixed partition: every active window is cut into chunks of kEmChunkPoints points.
+  std::vector<Chunk> chunks;
+  std::size_t slots = 0;
+  for (std::size_t i = 0; i < a.active_count; ++i) {
+    const std::uint32_t wi = a.active[i];
+    const EmWindowView& w = a.windows[wi];
+    const std::size_t width = static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1;
+    for (std::uint32_t s = 0; s < w.point_count; s += kEmChunkPoints) {
+      chunks.push_back({wi, s, std::min(kEmChunkPoints, w.point_count - s), slots});
+      slots += width;
+    }
+  }
+  std::vector<double> partials(slots, 0.0);
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, chunks.size(), 1),
+      [&](const tbb::blocked_range<std::size_t>& range) {
+        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+          const Chunk& ch = chunks[i];
+          const EmWindowView& w = a.windows[ch.window];
+          double* slot = partials.data() + ch.slot;
+          process_chunk(a, w, ch.start, ch.count, slot + 1, slot);
+        }
+      },
+      tbb::simple_partitioner());
+  // Reduce in chunk order (the same whatever thread ran which chunk).
+  for (std::size_t i = 0; i < a.active_count; ++i) {
+    const EmWindowView& w = a.windows[a.active[i]];
+    std::fill_n(a.component_stats + static_cast<std::size_t>(w.component_offset) * GMMX_EM_STAT_STRIDE,
+                static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE, 0.0);
+    a.window_log_likelihood[a.active[i]] = 0.0;
+  }
+  for (const Chunk& ch : chunks) {
+    const EmWindowView& w = a.windows[ch.window];
+    const double* slot = partials.data() + ch.slot;
+    a.window_log_likelihood[ch.window] += slot[0];
+    double* dst = a.component_stats + static_cast<std::size_t>(w.component_offset) * GMMX_EM_STAT_STRIDE;
+    const std::size_t n = static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE;
+    for (std::size_t k = 0; k < n; ++k) dst[k] += slot[1 + k];
+  }
+}
+
+}  // namespace gmmx::fallback

@@ -1,0 +1,38 @@
+#pragma once
+// CPU body of the windowed EM kernel (runtime/em_step.h states the contract). SIMD across points
+// (AVX-512/AVX2 through #pragma omp simd, with vectorisable exp/log), components in an inner loop;
+// TBB across fixed point chunks of every active window; float partials per 64-point block, double
+// per chunk, chunks reduced in order: the result does not depend on the thread count.
+#include <cstddef>
+#include <cstdint>
+
+namespace gmmx::fallback {
+
+struct EmWindowView {
+  std::uint32_t point_offset;
+  std::uint32_t point_count;
+  std::uint32_t component_offset;
+  std::uint32_t component_count;
+  float centre[3];
+};
+
+struct EmStepArgs {
+  const float* x;
+  const float* y;
+  const float* z;
+  const EmWindowView* windows;
+  const float* constants;            ///< GMMX_EM_CONST_STRIDE per component
+  const std::uint32_t* active;       ///< window indices
+  std::size_t active_count;
+  double* component_stats;           ///< GMMX_EM_STAT_STRIDE per component (written for active windows)
+  double* window_log_likelihood;     ///< one per window (written for active windows)
+};
+
+/// Points per parallel chunk: fixed, so the partition (and the rounding) is the same whatever the
+/// number of threads.
+inline constexpr std::uint32_t kEmChunkPoints = 512;
+
+/// Runs inside the caller's TBB arena (the runtime's ThreadBudget).
+void em_step(const EmStepArgs& args);
+
+}  // namespace gmmx::fallback

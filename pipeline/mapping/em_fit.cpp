@@ -1,0 +1,353 @@
+// Windowed EM fitting: k-means++ initialisation and the EM loop over the runtime's em_step kernel.
+#include "pipeline/mapping/em_fit.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Random123/philox.h>
+#include <tbb/parallel_for.h>
+
+#include "runtime/em_step.h"
+
+namespace gmmx::mapping {
+namespace {
+
+/// scikit-learn adds 10 machine epsilons to every component's responsibility sum (nk), so a
+/// component that lost all its points keeps a finite mean and a positive weight.
+constexpr double kNkEpsilon = 10.0 * std::numeric_limits<double>::epsilon();
+
+/// Uniform double in [0, 1) from Philox4x32-10: key = seed, counter = (stream, draw).
+double philox_uniform(std::uint64_t seed, std::uint64_t stream, std::uint64_t draw) {
+  r123::Philox4x32 gen;
+  const r123::Philox4x32::ctr_type ctr = {{static_cast<std::uint32_t>(stream), static_cast<std::uint32_t>(stream >> 32),
+                                           static_cast<std::uint32_t>(draw), static_cast<std::uint32_t>(draw >> 32)}};
+  const r123::Philox4x32::key_type key = {{static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
+  const auto out = gen(ctr, key);
+  const std::uint64_t bits = (static_cast<std::uint64_t>(out[0]) << 21) ^ (static_cast<std::uint64_t>(out[1]) >> 11);
+  return static_cast<double>(bits & ((std::uint64_t{1} << 53) - 1)) * 0x1.0p-53;
+}
+
+std::size_t uniform_index(double u, std::size_t n) {
+  return std::min(n - 1, static_cast<std::size_t>(u * static_cast<double>(n)));
+}
+
+}  // namespace
+
+int components_for(std::size_t n, int components) {
+  if (components < 1) throw std::invalid_argument("components per window must be >= 1");
+  return static_cast<int>(std::min<std::size_t>(n, static_cast<std::size_t>(components)));
+}
+
+bool make_spd(Eigen::Matrix3d& c, double floor) {
+  c = 0.5 * (c + c.transpose()).eval();
+  Eigen::LLT<Eigen::Matrix3d> llt(c);
+  if (llt.info() == Eigen::Success && c.diagonal().minCoeff() >= floor) {
+    // Cholesky succeeded; also require the smallest eigenvalue >= floor only when it is cheap to
+    // see it is not: a successful LLT with a positive diagonal is SPD, which is what callers need.
+    return false;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(c);
+  Eigen::Vector3d ev = es.eigenvalues();
+  if (!ev.allFinite()) {
+    c = Eigen::Matrix3d::Identity() * floor;
+    return true;
+  }
+  ev = ev.cwiseMax(floor);
+  c = es.eigenvectors() * ev.asDiagonal() * es.eigenvectors().transpose();
+  c = 0.5 * (c + c.transpose()).eval();
+  return true;
+}
+
+WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConfig& config, std::uint64_t stream) {
+  const std::size_t n = static_cast<std::size_t>(points.cols());
+  if (n == 0) throw std::invalid_argument("initialise_kmeanspp: no points");
+  if (components < 1 || static_cast<std::size_t>(components) > n)
+    throw std::invalid_argument("initialise_kmeanspp: " + std::to_string(components) + " components for " +
+                                std::to_string(n) + " points");
+  const std::size_t K = static_cast<std::size_t>(components);
+  const Eigen::Matrix3Xd x = points.cast<double>();
+  std::uint64_t draw = 0;
+
+  // k-means++ seeding: first centre uniform, then each next with probability proportional to D^2.
+  std::vector<Eigen::Vector3d> centres;
+  centres.reserve(K);
+  centres.push_back(x.col(static_cast<Eigen::Index>(uniform_index(philox_uniform(config.seed, stream, draw++), n))));
+  std::vector<double> d2(n);
+  for (std::size_t i = 0; i < n; ++i) d2[i] = (x.col(static_cast<Eigen::Index>(i)) - centres[0]).squaredNorm();
+  while (centres.size() < K) {
+    double total = 0.0;
+    for (double v : d2) total += v;
+    const double u = philox_uniform(config.seed, stream, draw++);
+    std::size_t pick = 0;
+    if (!(total > 0.0)) {
+      pick = uniform_index(u, n);  // all remaining points coincide with a centre
+    } else {
+      const double target = u * total;
+      double acc = 0.0;
+      pick = n - 1;
+      for (std::size_t i = 0; i < n; ++i) {
+        acc += d2[i];
+        if (acc > target && d2[i] > 0.0) {
+          pick = i;
+          break;
+        }
+      }
+    }
+    centres.push_back(x.col(static_cast<Eigen::Index>(pick)));
+    for (std::size_t i = 0; i < n; ++i)
+      d2[i] = std::min(d2[i], (x.col(static_cast<Eigen::Index>(i)) - centres.back()).squaredNorm());
+  }
+
+  // Lloyd iterations on the hard assignment (ties go to the lower index: deterministic).
+  std::vector<std::uint32_t> label(n, 0);
+  auto assign = [&] {
+    bool changed = false;
+    for (std::size_t i = 0; i < n; ++i) {
+      double best = std::numeric_limits<double>::infinity();
+      std::uint32_t arg = 0;
+      for (std::size_t k = 0; k < K; ++k) {
+        const double d = (x.col(static_cast<Eigen::Index>(i)) - centres[k]).squaredNorm();
+        if (d < best) {
+          best = d;
+          arg = static_cast<std::uint32_t>(k);
+        }
+      }
+      changed |= label[i] != arg;
+      label[i] = arg;
+    }
+    return changed;
+  };
+  assign();
+  for (int it = 0; it < config.kmeans_iter; ++it) {
+    std::vector<Eigen::Vector3d> sum(K, Eigen::Vector3d::Zero());
+    std::vector<std::size_t> count(K, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      sum[label[i]] += x.col(static_cast<Eigen::Index>(i));
+      ++count[label[i]];
+    }
+    for (std::size_t k = 0; k < K; ++k)
+      if (count[k] > 0) centres[k] = sum[k] / static_cast<double>(count[k]);
+    if (!assign()) break;
+  }
+
+  // Parameters from the hard responsibilities, as scikit-learn's _estimate_gaussian_parameters.
+  Eigen::Vector3d window_mean = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < n; ++i) window_mean += x.col(static_cast<Eigen::Index>(i));
+  window_mean /= static_cast<double>(n);
+  Eigen::Matrix3d window_cov = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = x.col(static_cast<Eigen::Index>(i)) - window_mean;
+    window_cov += d * d.transpose();
+  }
+  window_cov /= static_cast<double>(n);
+  window_cov.diagonal().array() += config.reg_covar;
+  make_spd(window_cov, config.reg_covar);
+
+  WindowGmm g;
+  g.weights.assign(K, 0.0);
+  g.means.assign(K, Eigen::Vector3d::Zero());
+  g.covariances.assign(K, Eigen::Matrix3d::Zero());
+  std::vector<double> nk(K, kNkEpsilon);
+  for (std::size_t i = 0; i < n; ++i) {
+    nk[label[i]] += 1.0;
+    g.means[label[i]] += x.col(static_cast<Eigen::Index>(i));
+  }
+  for (std::size_t k = 0; k < K; ++k) g.means[k] = nk[k] >= 1.0 ? (g.means[k] / nk[k]).eval() : centres[k];
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = x.col(static_cast<Eigen::Index>(i)) - g.means[label[i]];
+    g.covariances[label[i]] += d * d.transpose();
+  }
+  double nk_sum = 0.0;
+  for (double v : nk) nk_sum += v;
+  for (std::size_t k = 0; k < K; ++k) {
+    if (nk[k] >= 1.0) {
+      g.covariances[k] /= nk[k];
+      g.covariances[k].diagonal().array() += config.reg_covar;
+    } else {
+      g.covariances[k] = window_cov;
+    }
+    make_spd(g.covariances[k], config.reg_covar);
+    g.weights[k] = nk[k] / nk_sum;
+  }
+  return g;
+}
+
+std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& windows, int components,
+                                   const EmConfig& config, const std::vector<WindowGmm>* init, bool fixed_iterations) {
+  if (config.max_iter < 1) throw std::invalid_argument("EM max_iter must be >= 1");
+  if (!(config.tol >= 0.0)) throw std::invalid_argument("EM tol must be >= 0");
+  if (!(config.reg_covar >= 0.0) || !std::isfinite(config.reg_covar))
+    throw std::invalid_argument("EM reg_covar must be finite and >= 0");
+  const std::size_t W = windows.windows();
+  if (windows.offsets.empty() || windows.offsets.front() != 0 ||
+      windows.offsets.back() != static_cast<std::size_t>(windows.points.cols()))
+    throw std::invalid_argument("fit_windows: window offsets must start at 0 and end at the point count");
+  for (std::size_t w = 0; w < W; ++w)
+    if (windows.offsets[w + 1] < windows.offsets[w]) throw std::invalid_argument("fit_windows: offsets decrease");
+  if (init && init->size() != W) throw std::invalid_argument("fit_windows: init must hold one GMM per window");
+  if (!windows.points.allFinite()) throw std::invalid_argument("fit_windows: non-finite point coordinates");
+
+  // The batch: SoA points, one window per input window, centres = float mean of its points.
+  rt::EmBatch batch;
+  const std::size_t N = static_cast<std::size_t>(windows.points.cols());
+  batch.x.resize(N);
+  batch.y.resize(N);
+  batch.z.resize(N);
+  for (std::size_t i = 0; i < N; ++i) {
+    batch.x[i] = windows.points(0, static_cast<Eigen::Index>(i));
+    batch.y[i] = windows.points(1, static_cast<Eigen::Index>(i));
+    batch.z[i] = windows.points(2, static_cast<Eigen::Index>(i));
+  }
+  std::vector<Eigen::Vector3d> centre(W, Eigen::Vector3d::Zero());
+  std::uint32_t comp_offset = 0;
+  batch.windows.resize(W);
+  for (std::size_t w = 0; w < W; ++w) {
+    const std::size_t a = windows.offsets[w], n = windows.offsets[w + 1] - a;
+    auto& bw = batch.windows[w];
+    bw.point_offset = static_cast<std::uint32_t>(a);
+    bw.point_count = static_cast<std::uint32_t>(n);
+    const int K = init ? static_cast<int>((*init)[w].size()) : components_for(n, components);
+    if (n > 0 && K < 1) throw std::invalid_argument("fit_windows: init of window " + std::to_string(w) + " is empty");
+    bw.component_count = n > 0 ? static_cast<std::uint32_t>(K) : 0;
+    bw.component_offset = comp_offset;
+    comp_offset += bw.component_count;
+    if (n > 0) {
+      const Eigen::Vector3d c = windows.points.middleCols(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(n))
+                                    .cast<double>()
+                                    .rowwise()
+                                    .mean();
+      const Eigen::Vector3f cf = c.cast<float>();
+      bw.centre[0] = cf.x();
+      bw.centre[1] = cf.y();
+      bw.centre[2] = cf.z();
+      centre[w] = cf.cast<double>();  // the exact centre the kernel subtracts
+    }
+  }
+
+  // Initial parameters, window-local (relative to the centre).
+  std::vector<WindowGmm> params(W);
+  {
+    rt::ScopedTimer timer(&runtime.profiler(), "fit.init");
+    runtime.threads().run([&] {
+      tbb::parallel_for(std::size_t{0}, W, [&](std::size_t w) {
+        const auto& bw = batch.windows[w];
+        if (bw.point_count == 0) return;
+        if (init) {
+          params[w] = (*init)[w];
+          for (auto& m : params[w].means) m -= centre[w];
+          return;
+        }
+        Points local(3, bw.point_count);
+        for (std::uint32_t i = 0; i < bw.point_count; ++i)
+          local.col(i) = (windows.points.col(bw.point_offset + i).cast<double>() - centre[w]).cast<float>();
+        params[w] = initialise_kmeanspp(local, static_cast<int>(bw.component_count), config, w);
+      });
+    });
+  }
+
+  std::vector<WindowFit> fits(W);
+  std::vector<std::uint32_t> active;
+  std::vector<double> prev_ll(W, -std::numeric_limits<double>::infinity());
+  for (std::size_t w = 0; w < W; ++w) {
+    fits[w].points = batch.windows[w].point_count;
+    if (batch.windows[w].point_count > 0) active.push_back(static_cast<std::uint32_t>(w));
+  }
+
+  std::vector<float> constants(std::size_t{comp_offset} * GMMX_EM_CONST_STRIDE, 0.0f);
+  // The float means the kernel used: the M-step updates about them (kernels/em_step.h).
+  std::vector<Eigen::Vector3d> mean_f(comp_offset);
+  rt::EmStatistics stats;
+  const double log_2pi_15 = 1.5 * std::log(2.0 * std::numbers::pi);
+  rt::ScopedTimer em_timer(&runtime.profiler(), "fit.em");
+  for (int it = 1; it <= config.max_iter && !active.empty(); ++it) {
+    // Per-component constants on the host, in double (Cholesky of Sigma; U = L^-T).
+    for (const std::uint32_t w : active) {
+      const auto& bw = batch.windows[w];
+      WindowGmm& g = params[w];
+      for (std::uint32_t k = 0; k < bw.component_count; ++k) {
+        Eigen::Matrix3d cov = g.covariances[k];
+        Eigen::LLT<Eigen::Matrix3d> llt(cov);
+        if (llt.info() != Eigen::Success) {
+          make_spd(cov, std::max(config.reg_covar, 1e-12));
+          g.covariances[k] = cov;
+          llt.compute(cov);
+        }
+        const Eigen::Matrix3d L = llt.matrixL();
+        // A = L^-1 (lower triangular, closed form).
+        Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+        A(0, 0) = 1.0 / L(0, 0);
+        A(1, 1) = 1.0 / L(1, 1);
+        A(2, 2) = 1.0 / L(2, 2);
+        A(1, 0) = -L(1, 0) * A(0, 0) / L(1, 1);
+        A(2, 1) = -L(2, 1) * A(1, 1) / L(2, 2);
+        A(2, 0) = -(L(2, 0) * A(0, 0) + L(2, 1) * A(1, 0)) / L(2, 2);
+        const double log_det_u = -(std::log(L(0, 0)) + std::log(L(1, 1)) + std::log(L(2, 2)));
+        float* c = constants.data() + std::size_t{bw.component_offset + k} * GMMX_EM_CONST_STRIDE;
+        const Eigen::Vector3f mf = g.means[k].cast<float>();
+        c[0] = mf.x();
+        c[1] = mf.y();
+        c[2] = mf.z();
+        c[3] = static_cast<float>(A(0, 0));
+        c[4] = static_cast<float>(A(1, 0));
+        c[5] = static_cast<float>(A(2, 0));
+        c[6] = static_cast<float>(A(1, 1));
+        c[7] = static_cast<float>(A(2, 1));
+        c[8] = static_cast<float>(A(2, 2));
+        c[9] = static_cast<float>(std::log(g.weights[k]) + log_det_u - log_2pi_15);
+        mean_f[bw.component_offset + k] = mf.cast<double>();
+      }
+    }
+    // E-step and sufficient statistics of all running windows: one launch.
+    rt::em_step(runtime, batch, constants, active, stats);
+    // M-step, Eqs. (2)-(4), and the convergence test of scikit-learn.
+    std::vector<std::uint32_t> still;
+    for (const std::uint32_t w : active) {
+      const auto& bw = batch.windows[w];
+      WindowGmm& g = params[w];
+      const double mean_ll = stats.log_likelihood[w] / static_cast<double>(bw.point_count);
+      double nk_sum = 0.0;
+      for (std::uint32_t k = 0; k < bw.component_count; ++k) {
+        const double* s = stats.component.data() + std::size_t{bw.component_offset + k} * GMMX_EM_STAT_STRIDE;
+        const double s0 = std::max(0.0, s[0]);
+        const double nk = s0 + kNkEpsilon;
+        const Eigen::Vector3d s1(s[1], s[2], s[3]);
+        Eigen::Matrix3d s2;
+        s2 << s[4], s[5], s[6], s[5], s[7], s[8], s[6], s[8], s[9];
+        const Eigen::Vector3d delta = s1 / nk;
+        g.means[k] = mean_f[bw.component_offset + k] * (s0 / nk) + delta;                 // Eq. (2)
+        Eigen::Matrix3d cov = s2 / nk - (2.0 - s0 / nk) * (delta * delta.transpose());      // Eq. (3)
+        cov.diagonal().array() += config.reg_covar;
+        make_spd(cov, std::max(config.reg_covar, 1e-12));
+        g.covariances[k] = cov;
+        g.weights[k] = nk;                                                                  // Eq. (4)
+        nk_sum += nk;
+      }
+      for (auto& wk : g.weights) wk /= nk_sum;
+      fits[w].iterations = it;
+      fits[w].mean_log_likelihood = mean_ll;
+      const double change = mean_ll - prev_ll[w];
+      prev_ll[w] = mean_ll;
+      if (!fixed_iterations && std::abs(change) < config.tol) {
+        fits[w].converged = true;
+      } else {
+        still.push_back(w);
+      }
+    }
+    active.swap(still);
+  }
+  em_timer.stop();
+
+  for (std::size_t w = 0; w < W; ++w) {
+    fits[w].gmm = std::move(params[w]);
+    for (auto& m : fits[w].gmm.means) m += centre[w];
+  }
+  return fits;
+}
+
+}  // namespace gmmx::mapping

@@ -1,0 +1,44 @@
+#pragma once
+// Configuration of the scan-to-GMM mapping stage (Section IV-A). Plain structs; every default is
+// the paper's value or, where the paper is silent, scikit-learn's definition, with the reason.
+
+#include <cstdint>
+
+namespace gmmx::mapping {
+
+/// Expectation maximisation of one window (the meaning of each field is scikit-learn's
+/// sklearn.mixture.GaussianMixture, so results can be checked against it).
+struct EmConfig {
+  /// Upper bound on EM iterations (E+M pairs) per window. 100: scikit-learn's default; converged
+  /// windows of a LiDAR scan stop after 5-30.
+  int max_iter = 100;
+  /// Convergence: |change of the mean per-point log-likelihood| < tol between iterations (nats).
+  /// 1e-3: scikit-learn's default; the paper does not state its tolerance.
+  double tol = 1e-3;
+  /// Added to the diagonal of every covariance in the M-step (m^2), as scikit-learn's reg_covar.
+  /// 1e-6: scikit-learn's default; keeps covariances of planar/collinear windows SPD.
+  double reg_covar = 1e-6;
+  /// Seed of the Random123 Philox stream of the k-means++ initialisation (counter = window, draw).
+  /// 0: any fixed value gives reproducible maps; the same seed gives the same fit on every backend.
+  std::uint64_t seed = 0;
+  /// Lloyd iterations after k-means++ seeding, before EM (stops early when assignments settle).
+  /// 5: enough to move seeds off outliers; sklearn runs k-means to convergence, which costs more
+  /// than the EM of a 10-component window.
+  int kmeans_iter = 5;
+};
+
+struct MappingConfig {
+  /// Mapping range (m): returns at range >= r_max_m, and beams without return, become free-space
+  /// points at r_max_m along their direction (Fig. 3). 5 m: the paper's value (Section VI).
+  double r_max_m = 5.0;
+  /// Windows of consecutive azimuth-ordered points per GMM (W). 10: the paper's value.
+  int windows = 10;
+  /// Components per window (M). 10: the paper's value, so a keyframe holds 2 * W * M = 200.
+  int components = 10;
+  /// Returns closer than this (m) carry no direction and are dropped (counted). 1 mm: far below
+  /// any LiDAR's minimum range, far above float rounding of a zero vector.
+  double min_range_m = 1e-3;
+  EmConfig em;
+};
+
+}  // namespace gmmx::mapping

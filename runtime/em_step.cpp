@@ -1,0 +1,103 @@
+// Windowed EM kernel: input validation and backend dispatch (runtime/em_step.h).
+#include "runtime/em_step.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "fallback/em_step.h"
+
+namespace gmmx::rt {
+
+#ifdef GMMX_HAVE_OPENCL
+class ClContext;
+namespace detail {
+// runtime/em_step_cl.cpp
+void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float> constants,
+                    std::span<const std::uint32_t> active, EmStatistics& out);
+}  // namespace detail
+#endif
+
+std::size_t EmBatch::component_count() const {
+  std::size_t n = 0;
+  for (const auto& w : windows) n = std::max<std::size_t>(n, std::size_t{w.component_offset} + w.component_count);
+  return n;
+}
+
+std::uint32_t EmBatch::max_components() const {
+  std::uint32_t m = 0;
+  for (const auto& w : windows) m = std::max(m, w.component_count);
+  return m;
+}
+
+void validate_em_batch(const EmBatch& batch) {
+  const std::size_t n = batch.x.size();
+  if (batch.y.size() != n || batch.z.size() != n)
+    throw std::invalid_argument("em_step: x, y, z arrays differ in size");
+  if (n > 0xffffffffu) throw std::invalid_argument("em_step: more than 2^32 - 1 points in one batch");
+  for (std::size_t i = 0; i < batch.windows.size(); ++i) {
+    const auto& w = batch.windows[i];
+    const std::string where = "em_step: window " + std::to_string(i) + ": ";
+    if (std::size_t{w.point_offset} + w.point_count > n) throw std::invalid_argument(where + "points out of range");
+    if (w.point_count > 0 && w.component_count == 0)
+      throw std::invalid_argument(where + "has points but no components");
+    if (!std::isfinite(w.centre[0]) || !std::isfinite(w.centre[1]) || !std::isfinite(w.centre[2]))
+      throw std::invalid_argument(where + "non-finite centre");
+  }
+}
+
+void em_step(Runtime& runtime, const EmBatch& batch, std::span<const float> constants,
+             std::span<const std::uint32_t> active, EmStatistics& out) {
+  validate_em_batch(batch);
+  const std::size_t components = batch.component_count();
+  if (constants.size() != components * GMMX_EM_CONST_STRIDE)
+    throw std::invalid_argument("em_step: constants hold " + std::to_string(constants.size()) + " floats, expected " +
+                                std::to_string(components * GMMX_EM_CONST_STRIDE));
+  std::vector<char> seen(batch.windows.size(), 0);
+  for (const std::uint32_t w : active) {
+    if (w >= batch.windows.size())
+      throw std::invalid_argument("em_step: active window " + std::to_string(w) + " does not exist");
+    if (seen[w]++) throw std::invalid_argument("em_step: active window " + std::to_string(w) + " listed twice");
+    const auto& win = batch.windows[w];
+    for (std::size_t k = std::size_t{win.component_offset} * GMMX_EM_CONST_STRIDE;
+         k < (std::size_t{win.component_offset} + win.component_count) * GMMX_EM_CONST_STRIDE; ++k)
+      if (!std::isfinite(constants[k]))
+        throw std::invalid_argument("em_step: non-finite constant for component " +
+                                    std::to_string(k / GMMX_EM_CONST_STRIDE));
+  }
+  out.component.resize(components * GMMX_EM_STAT_STRIDE, 0.0);
+  out.log_likelihood.resize(batch.windows.size(), 0.0);
+  if (active.empty()) return;
+
+  runtime.dispatch(
+      "em_step",
+      [&](ClContext& ctx) {
+#ifdef GMMX_HAVE_OPENCL
+        detail::em_step_opencl(ctx, batch, constants, active, out);
+#else
+        (void)ctx;
+        throw std::runtime_error("built without OpenCL");
+#endif
+      },
+      [&](const ThreadBudget& budget) {
+        std::vector<fallback::EmWindowView> views(batch.windows.size());
+        for (std::size_t i = 0; i < views.size(); ++i) {
+          const auto& w = batch.windows[i];
+          views[i] = {w.point_offset, w.point_count, w.component_offset, w.component_count,
+                      {w.centre[0], w.centre[1], w.centre[2]}};
+        }
+        fallback::EmStepArgs args{batch.x.data(),
+                                  batch.y.data(),
+                                  batch.z.data(),
+                                  views.data(),
+                                  constants.data(),
+                                  active.data(),
+                                  active.size(),
+                                  out.component.data(),
+                                  out.log_likelihood.data()};
+        budget.run([&] { fallback::em_step(args); });
+      });
+}
+
+}  // namespace gmmx::rt

@@ -1,0 +1,73 @@
+#pragma once
+// The windowed EM kernel (Section IV-A): ONE launch evaluates, for every active window of a batch
+// (both the occupied and the free GMM of a scan), the responsibilities of Eq. (1) with a
+// max-shifted log-sum-exp, the sufficient statistics of Eqs. (2)-(4) and the log-likelihood.
+//
+// Layout and units (kernels/em_step.h has the per-element math and the exact field order):
+//   - points: structure of arrays x[], y[], z[] (float32, m, any frame) of all windows back to back;
+//   - window w: points [point_offset, +point_count), components [component_offset, +component_count)
+//     and a centre (float32, m) subtracted from its points inside the kernel: component means and
+//     the statistics are in that window-local frame;
+//   - constants: GMMX_EM_CONST_STRIDE floats per component (mean, precision Cholesky factor, log
+//     normaliser), computed by the caller in double once per iteration;
+//   - statistics: GMMX_EM_STAT_STRIDE doubles per component (sum r, sum r d, sum r d d^T with
+//     d = x_local - mean), and the per-window sum of log p(x) over its points.
+//
+// Accuracy: responsibilities in float32; partial sums in float32 over blocks of at most 64 points,
+// reduced in double in a fixed order, so results do not depend on the thread count or work-group
+// scheduling (deterministic on each backend).
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "kernels/em_step.h"
+#include "runtime/runtime.h"
+
+namespace gmmx::rt {
+
+struct EmWindow {
+  std::uint32_t point_offset = 0;
+  std::uint32_t point_count = 0;
+  std::uint32_t component_offset = 0;
+  std::uint32_t component_count = 0;
+  float centre[3] = {0.0f, 0.0f, 0.0f};  ///< m, subtracted from the window's points
+};
+
+/// The points and windows of one fit. Built once; the OpenCL backend uploads it on first use and
+/// keeps the device copy in device_state until the batch is destroyed or invalidate() is called.
+struct EmBatch {
+  std::vector<float> x, y, z;      ///< SoA points, m
+  std::vector<EmWindow> windows;
+
+  std::size_t point_count() const { return x.size(); }
+  /// Sum of component_count over windows (the constants/statistics arrays hold this many).
+  std::size_t component_count() const;
+  /// Largest component_count of any window.
+  std::uint32_t max_components() const;
+  /// Call after editing x/y/z/windows of a batch that was already used.
+  void invalidate() const { device_state.reset(); }
+
+  mutable std::shared_ptr<void> device_state;  ///< backend-private (runtime/em_step_cl.cpp)
+};
+
+struct EmStatistics {
+  /// GMMX_EM_STAT_STRIDE per component, in window order (see kernels/em_step.h).
+  std::vector<double> component;
+  /// Per window: sum over its points of log sum_m pi_m N(x | mu_m, Sigma_m) (nats).
+  std::vector<double> log_likelihood;
+};
+
+/// Validates the batch (offsets inside the arrays, windows not overlapping their component ranges,
+/// finite constants); throws std::invalid_argument naming the problem. Cheap: O(windows).
+void validate_em_batch(const EmBatch& batch);
+
+/// One E-step + sufficient statistics for the windows listed in active (indices into
+/// batch.windows, each at most once). constants.size() == batch.component_count() * 10. out is
+/// resized on first use; entries of inactive windows are left as they were. A window with
+/// point_count 0 gives zero statistics.
+void em_step(Runtime& runtime, const EmBatch& batch, std::span<const float> constants,
+             std::span<const std::uint32_t> active, EmStatistics& out);
+
+}  // namespace gmmx::rt
