@@ -1,0 +1,31 @@
+#include "fallback/csqmi.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "kernels/csqmi.h"
+
+namespace gmmx::fallback {
+
+void csqmi_beams(const rt::ThreadBudget& budget, const rt::CsqmiGrid& grid, std::span<const float> endpoints,
+                 std::span<const float> beams, int n_steps, float delta, float r_max, float inv_4s2, int band,
+                 const std::vector<float>& kern, std::span<float> out) {
+  const int n_beams = static_cast<int>(beams.size() / 3);
+  const std::size_t items = out.size();
+  const float* lo = grid.log_odds.data();
+  const std::uint8_t* obs = grid.observed.data();
+  const int nx = grid.dims.x(), ny = grid.dims.y(), nz = grid.dims.z();
+  const float gx = grid.origin_m.x(), gy = grid.origin_m.y(), gz = grid.origin_m.z();
+  budget.run([&] {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items, 16), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const int e = static_cast<int>(i / static_cast<std::size_t>(n_beams));
+        const int b = static_cast<int>(i % static_cast<std::size_t>(n_beams));
+        out[i] = gmmx_csqmi_item(lo, obs, nx, ny, nz, gx, gy, gz, grid.resolution_m, endpoints.data(), beams.data(), e,
+                                 b, n_steps, delta, r_max, inv_4s2, band, kern.data());
+      }
+    });
+  });
+}
+
+}  // namespace gmmx::fallback

@@ -1,0 +1,154 @@
+#include "pipeline/planner/planner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "runtime/timer.h"
+
+namespace gmmx::planner {
+
+void PlannerConfig::validate() const {
+  primitives.validate();
+  auto fail = [](const std::string& what) { throw std::invalid_argument("PlannerConfig: " + what); };
+  if (!std::isfinite(collision_radius_m) || collision_radius_m < 0.0) fail("collision_radius_m must be finite and >= 0");
+  if (!std::isfinite(alpha) || alpha < 0.0) fail("alpha must be finite and >= 0");
+  if (beam_elevations < 1 || beam_azimuths < 1) fail("beam_elevations and beam_azimuths must be >= 1");
+  if (!std::isfinite(path_step_cells) || path_step_cells <= 0.0 || path_step_cells > 1.0)
+    fail("path_step_cells must be in (0, 1] so that no cell is skipped");
+  if (!std::isfinite(beam_half_fov_rad) || beam_half_fov_rad < 0.0 || beam_half_fov_rad >= 1.5707963)
+    fail("beam_half_fov_rad must be in [0, pi/2)");
+}
+
+namespace {
+
+/// Checks one trajectory t -> position(t) over [0, duration]: every sample in the grid (and bounds)
+/// with obstacle distance >= required_m; tracks the smallest distance seen.
+template <class PositionFn>
+bool check_path(const DistanceField& obstacles, PositionFn&& position, double duration_s, double speed_bound_mps,
+                double step_m, double required_m, const Box* bounds, double& min_distance) {
+  const double speed = std::max(speed_bound_mps, 1e-9);
+  const int samples = std::max(2, static_cast<int>(std::ceil(duration_s * speed / step_m)) + 1);
+  for (int i = 0; i < samples; ++i) {
+    const double t = duration_s * static_cast<double>(i) / static_cast<double>(samples - 1);
+    const Eigen::Vector3f p = position(t).template cast<float>();
+    if (bounds && !bounds->contains(p)) return false;
+    const float d = obstacles.at_world(p);  // +inf outside the grid ...
+    const Eigen::Vector3i c = obstacles.spec.cell_of(p);
+    if (!obstacles.spec.in_bounds(c.x(), c.y(), c.z())) return false;  // ... which is not allowed
+    min_distance = std::min(min_distance, static_cast<double>(d));
+    if (static_cast<double>(d) < required_m) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+double safety_clearance(const DistanceField& obstacles, const Candidate& c, double collision_radius_m,
+                        double path_step_cells, const Box* bounds) {
+  if (obstacles.empty()) throw std::invalid_argument("safety_clearance: empty distance field");
+  const double res = obstacles.spec.resolution_m;
+  const double step_m = path_step_cells * res;
+  // Distances are between cell centres: a point is within sqrt(3)/2 res of its cell's centre, and a
+  // point between two samples is within step/2 of one of them.
+  const double margin = (std::sqrt(3.0) / 2.0 + path_step_cells / 2.0) * res;
+  const double required = collision_radius_m + margin;
+  double min_clearance = std::numeric_limits<double>::infinity();
+  // Alg. 1 line 5: the primitive ...
+  const bool path_ok = check_path(
+      obstacles, [&](double t) { return Eigen::Vector3d(c.primitive.derivative(0, t).head<3>()); },
+      c.primitive.duration_s(), c.primitive.max_speed_bound_mps(), step_m, required, bounds, min_clearance);
+  if (!path_ok) return -1.0;
+  // ... and its stopping primitive, which starts one planning round later.
+  const bool stop_ok = check_path(
+      obstacles, [&](double t) { return Eigen::Vector3d(c.stopping.derivative(0, t).head<3>()); },
+      c.stopping.duration_s(), c.stopping.max_speed_bound_mps(), step_m, required, bounds, min_clearance);
+  if (!stop_ok) return -1.0;
+  return min_clearance - margin;  // guaranteed clearance to cell centres, >= collision_radius_m
+}
+
+Planner::Planner(rt::Runtime& runtime, PlannerConfig config) : runtime_(runtime), config_(std::move(config)) {
+  config_.validate();
+  beams_ = rt::lidar_beam_subset(config_.beam_elevations, config_.beam_azimuths,
+                                 static_cast<float>(config_.beam_half_fov_rad));
+}
+
+PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& start) {
+  if (!start.finite()) throw std::invalid_argument("Planner::plan: start state is not finite");
+  if (!bounds.min.allFinite() || !bounds.max.allFinite()) throw std::invalid_argument("Planner::plan: bounds not finite");
+  rt::Profiler* profiler = &runtime_.profiler();
+  const rt::ThreadBudget& budget = runtime_.threads();
+  PlanResult result;
+  {
+    rt::ScopedTimer t(profiler, "planner.obstacle_edt");
+    obstacles_ = obstacle_distance(grid, budget);
+  }
+  {
+    rt::ScopedTimer t(profiler, "planner.frontiers");
+    frontiers_ = frontier_mask(grid, bounds, budget);
+    frontier_distance_ = site_distance(grid, frontiers_, config_.frontier_metric, budget);
+  }
+  result.frontier_cells = static_cast<std::size_t>(std::count(frontiers_.begin(), frontiers_.end(), std::uint8_t{1}));
+  {
+    rt::ScopedTimer t(profiler, "planner.primitives");
+    result.candidates = build_action_space(start, config_.primitives);
+  }
+  const std::size_t n = result.candidates.size();
+  result.scores.resize(n);
+  std::vector<std::size_t> feasible;
+  {
+    rt::ScopedTimer t(profiler, "planner.safety");
+    for (std::size_t i = 0; i < n; ++i) {
+      const Candidate& c = result.candidates[i];
+      CandidateScore& s = result.scores[i];
+      s.library_id = c.library_id;
+      s.index = c.index;
+      s.action = c.action;
+      s.min_clearance_m = safety_clearance(obstacles_, c, config_.collision_radius_m, config_.path_step_cells,
+                                           config_.keep_inside_bounds ? &bounds : nullptr);
+      s.feasible = s.min_clearance_m >= 0.0;  // Alg. 1 line 5
+      if (s.feasible) feasible.push_back(i);
+    }
+  }
+  // Alg. 1 line 7: I at the endpoints of the feasible candidates.
+  if (!feasible.empty()) {
+    std::vector<float> endpoints;
+    endpoints.reserve(4 * feasible.size());
+    for (std::size_t i : feasible) {
+      const MotionPrimitive& p = result.candidates[i].primitive;
+      const Eigen::Vector4d end = p.derivative(0, p.duration_s());
+      for (int a = 0; a < 4; ++a) endpoints.push_back(static_cast<float>(end[a]));
+    }
+    const std::size_t cells = grid.spec.cell_count();
+    const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
+                           grid.spec.resolution_m};
+    std::vector<double> info(feasible.size());
+    rt::csqmi(runtime_, cg, config_.csqmi, endpoints, beams_, info);
+    for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
+  }
+  // Alg. 1 line 8: V = d(xi_0) - d(xi_tau); zero where either distance is unknown (no frontier, or a
+  // geodesic field that does not reach the point).
+  result.start_frontier_distance_m = frontier_distance_.at_world(start.position.cast<float>());
+  const double d0 = result.start_frontier_distance_m;
+  for (std::size_t i : feasible) {
+    const MotionPrimitive& p = result.candidates[i].primitive;
+    const double d1 = frontier_distance_.at_world(p.derivative(0, p.duration_s()).head<3>().cast<float>());
+    CandidateScore& s = result.scores[i];
+    s.frontier_reward_m = std::isfinite(d0) && std::isfinite(d1) ? d0 - d1 : 0.0;
+    s.objective = s.information_nats + config_.alpha * s.frontier_reward_m;  // Eq. (9)
+  }
+  // Alg. 1 line 11 / Eq. (9): argmax over the feasible candidates; first wins ties (deterministic).
+  for (std::size_t i : feasible)
+    if (result.chosen < 0 || result.scores[i].objective > result.scores[static_cast<std::size_t>(result.chosen)].objective)
+      result.chosen = static_cast<int>(i);
+  if (result.chosen < 0) {
+    result.stopped = true;
+    result.trajectory = MotionPrimitive::stopping(start, config_.primitives.stop_duration_s);
+  } else {
+    result.trajectory = result.candidates[static_cast<std::size_t>(result.chosen)].primitive;
+  }
+  return result;
+}
+
+}  // namespace gmmx::planner

@@ -1,0 +1,100 @@
+#pragma once
+// The information-theoretic exploration planner (Section V, Algorithm 1, Eq. 9): for every candidate
+// of the action space X_act (Table I, with its stopping primitive), a safety check against the
+// distance field of occupied-or-unknown space (line 5), then the local information reward I (CSQMI
+// at the primitive's endpoint, line 7) and the frontier distance reward V = d(xi_0) - d(xi_tau)
+// (line 8); the argmax of I + alpha V over the feasible candidates (Eq. 9), or the stopping
+// primitive from the current state when none is feasible.
+
+#include <vector>
+
+#include "pipeline/map/grid_view.h"
+#include "pipeline/planner/distance_field.h"
+#include "pipeline/planner/motion_primitive.h"
+#include "pipeline/types.h"
+#include "runtime/csqmi.h"
+#include "runtime/runtime.h"
+
+namespace gmmx::planner {
+
+struct PlannerConfig {
+  PrimitiveLibraryConfig primitives;  ///< Table I and the velocity bounds
+  double collision_radius_m = 0.5;    ///< clearance to occupied/unknown cell centres: a ~0.6 m quadrotor's half span plus margin for tracking error
+  /// Frontier distance d(x) metric. Euclidean by default: it is the paper's field ([14], Fig. 5c) and
+  /// an EDT costs ~1/20 of the geodesic Dijkstra on a 100x100x60 grid, which keeps the planning step
+  /// within budget; Geodesic avoids the pull through cave walls and is the candidate to measure in
+  /// full exploration runs.
+  FrontierMetric frontier_metric = FrontierMetric::Euclidean;
+  /// alpha of Eq. (9), nats per metre of frontier progress. The default beam subset gives I of the
+  /// order of 10-100 nats at endpoints that look into unknown space and ~0 where everything visible
+  /// is mapped; alpha = 10 makes 1 m of progress toward a frontier worth about as much as a tenth of
+  /// a fully unknown view, so V decides once the local information is exhausted (the paper's purpose
+  /// for V: avoid myopic decisions) without drowning I.
+  double alpha = 10.0;
+  rt::CsqmiParams csqmi;              ///< r_max 5 m (the paper's mapping range), s = 0.1 m, one-cell steps
+  int beam_elevations = 8;            ///< beam subset: 8 of the VLP-16's 16 rings ...
+  int beam_azimuths = 60;             ///< ... times 60 azimuths (every 6 deg): 480 beams, 1/60 of a sweep, enough to resolve a 0.2 m cell at 2 m
+  double beam_half_fov_rad = 0.2617993877991494;  ///< +-15 deg, the VLP-16's vertical field of view
+  double path_step_cells = 0.5;       ///< path samples at most this many cells apart (<= 1: no cell is skipped)
+  bool keep_inside_bounds = false;    ///< also require the paths to stay inside the exploration bounds
+
+  /// Throws std::invalid_argument naming the offending field.
+  void validate() const;
+};
+
+/// The scores of one candidate (Algorithm 1 lines 5-10).
+struct CandidateScore {
+  int library_id = 0;
+  int index = 0;
+  Action action;
+  bool feasible = false;
+  double information_nats = 0.0;   ///< I: CSQMI at the endpoint (0 if infeasible)
+  double frontier_reward_m = 0.0;  ///< V = d(xi_0) - d(xi_tau) (0 if infeasible or no frontier)
+  double objective = 0.0;          ///< I + alpha V (Eq. 9)
+  double min_clearance_m = 0.0;    ///< guaranteed clearance along both paths (safety_clearance), -1 if infeasible
+};
+
+struct PlanResult {
+  MotionPrimitive trajectory;   ///< the chosen primitive, or the stopping primitive when `stopped`
+  bool stopped = false;         ///< no feasible candidate
+  int chosen = -1;              ///< index into candidates/scores; -1 when stopped
+  std::vector<Candidate> candidates;
+  std::vector<CandidateScore> scores;  ///< one per candidate, same order
+  double start_frontier_distance_m = kInfiniteDistance;
+  std::size_t frontier_cells = 0;
+};
+
+/// Algorithm 1 line 5. The path (the primitive over [0, T]) and the stopping path (the primitive
+/// until the stopping primitive's start, then the stopping primitive) are sampled at most
+/// path_step_cells * res apart (from a speed bound), every sample must lie in the grid (and in
+/// `bounds` when given), and the obstacle distance at its cell must be at least
+/// collision_radius + (sqrt(3)/2 + path_step_cells/2) res: the cell-centre field then guarantees a
+/// clearance of collision_radius from every occupied or unknown cell centre for every point of the
+/// continuous paths. Returns that guaranteed clearance (>= collision_radius_m), or -1 when unsafe.
+double safety_clearance(const DistanceField& obstacles, const Candidate& candidate, double collision_radius_m,
+                        double path_step_cells, const Box* bounds = nullptr);
+
+class Planner {
+ public:
+  explicit Planner(rt::Runtime& runtime, PlannerConfig config = {});
+
+  /// One planning round from `start` on the local grid; frontiers are restricted to `bounds`.
+  /// Throws std::invalid_argument on an invalid grid view or a non-finite state.
+  PlanResult plan(const GridView& grid, const Box& bounds, const State& start);
+
+  const PlannerConfig& config() const { return config_; }
+  /// Fields of the last plan() (for plots and debugging).
+  const DistanceField& obstacle_field() const { return obstacles_; }
+  const DistanceField& frontier_field() const { return frontier_distance_; }
+  const std::vector<std::uint8_t>& frontiers() const { return frontiers_; }
+
+ private:
+  rt::Runtime& runtime_;
+  PlannerConfig config_;
+  std::vector<float> beams_;
+  DistanceField obstacles_;
+  DistanceField frontier_distance_;
+  std::vector<std::uint8_t> frontiers_;
+};
+
+}  // namespace gmmx::planner
