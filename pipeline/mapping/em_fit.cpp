@@ -252,6 +252,10 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
   }
 
   std::vector<WindowFit> fits(W);
+  for (std::size_t w = 0; w < W; ++w) {
+    fits[w].initial = params[w];
+    for (auto& m : fits[w].initial.means) m += centre[w];
+  }
   std::vector<std::uint32_t> active;
   std::vector<double> prev_ll(W, -std::numeric_limits<double>::infinity());
   for (std::size_t w = 0; w < W; ++w) {

@@ -25,6 +25,7 @@ struct WindowGmm {
 
 struct WindowFit {
   WindowGmm gmm;
+  WindowGmm initial;                 ///< the parameters EM started from (same frame as gmm)
   std::size_t points = 0;
   int iterations = 0;                ///< M-steps done (scikit-learn's n_iter_)
   bool converged = false;

@@ -1,0 +1,87 @@
+#include "pipeline/mapping/fit_scan.h"
+
+#include <algorithm>
+
+#include "pipeline/mapping/gmm_ops.h"
+#include "runtime/timer.h"
+
+namespace gmmx::mapping {
+namespace {
+
+double weighted_ll(const std::vector<WindowSummary>& ws) {
+  double s = 0.0;
+  std::size_t n = 0;
+  for (const auto& w : ws) {
+    s += w.mean_log_likelihood * static_cast<double>(w.points);
+    n += w.points;
+  }
+  return n ? s / static_cast<double>(n) : 0.0;
+}
+
+}  // namespace
+
+double FitResult::occupied_mean_log_likelihood() const { return weighted_ll(occupied_windows); }
+double FitResult::free_mean_log_likelihood() const { return weighted_ll(free_windows); }
+
+int FitResult::max_iterations() const {
+  int m = 0;
+  for (const auto& w : occupied_windows) m = std::max(m, w.iterations);
+  for (const auto& w : free_windows) m = std::max(m, w.iterations);
+  return m;
+}
+
+Keyframe FitResult::keyframe(const Frame& frame, std::uint64_t id) const {
+  Keyframe k;
+  k.id = id;
+  k.t = frame.t;
+  k.T_W_S = frame.T_W_S;
+  k.occupied = occupied;
+  k.free = free;
+  return k;
+}
+
+FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig& config) {
+  rt::Profiler* prof = &runtime.profiler();
+  rt::ScopedTimer total(prof, "fit.total");
+  FitResult out;
+
+  rt::ScopedTimer t_split(prof, "fit.split");
+  const SplitScan split = split_scan(frame, config);  // validates the config
+  out.dropped_non_finite = split.dropped_non_finite;
+  out.dropped_zero_range = split.dropped_zero_range;
+  out.times.split_s = t_split.stop();
+
+  // Occupied windows 0..W-1 and free windows W..2W-1 in one batch: one launch per iteration.
+  rt::ScopedTimer t_win(prof, "fit.windows");
+  const std::size_t W = static_cast<std::size_t>(config.windows);
+  const WindowedPoints occ = azimuth_windows(split.occupied, config.windows);
+  const WindowedPoints fre = azimuth_windows(split.free, config.windows);
+  WindowedPoints all;
+  all.points.resize(3, occ.points.cols() + fre.points.cols());
+  all.points.leftCols(occ.points.cols()) = occ.points;
+  all.points.rightCols(fre.points.cols()) = fre.points;
+  all.offsets = occ.offsets;
+  for (std::size_t w = 1; w <= W; ++w) all.offsets.push_back(occ.offsets.back() + fre.offsets[w]);
+  out.times.windows_s = t_win.stop();
+
+  rt::ScopedTimer t_em(prof, "fit.em_all");
+  const auto fits = fit_windows(runtime, all, config.components, config.em);
+  out.times.em_s = t_em.stop();
+
+  rt::ScopedTimer t_merge(prof, "fit.merge");
+  std::vector<Gmm> occ_parts, free_parts;
+  for (std::size_t w = 0; w < 2 * W; ++w) {
+    const auto& f = fits[w];
+    WindowSummary s{f.points, static_cast<int>(f.gmm.size()), f.iterations, f.converged, f.mean_log_likelihood};
+    (w < W ? out.occupied_windows : out.free_windows).push_back(s);
+    (w < W ? occ_parts : free_parts).push_back(to_gmm(f.gmm, f.points));
+  }
+  // Eqs. (5)-(6), then sensor -> world with T_W_S.
+  out.occupied = transform(merge(occ_parts), frame.T_W_S);
+  out.free = transform(merge(free_parts), frame.T_W_S);
+  out.times.merge_s = t_merge.stop();
+  out.times.total_s = total.stop();
+  return out;
+}
+
+}  // namespace gmmx::mapping

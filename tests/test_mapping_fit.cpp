@@ -1,0 +1,364 @@
+// GMM fitting of a scan: the EM loop against scikit-learn (outside oracle, same initialisation),
+// the full windowed fit of the synthetic scan against the double reference EM, the merge of
+// Eqs. (5)-(6), and the held-out likelihood on real Velodyne scans against scikit-learn's fit.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "pipeline/io/point_cloud_io.h"
+#include "pipeline/mapping/em_fit.h"
+#include "pipeline/mapping/fit_scan.h"
+#include "pipeline/mapping/gmm_ops.h"
+#include "pipeline/mapping/scan_split.h"
+#include "pipeline/mapping/synthetic_scan.h"
+#include "reference/em_reference.h"
+#include "support/test_support.h"
+
+namespace gmmx {
+namespace {
+
+using mapping::WindowGmm;
+using nlohmann::json;
+
+// gmmx (float32 responsibilities) vs scikit-learn (float64) from the same start, to convergence:
+// EM amplifies rounding a little each iteration; on well-separated clusters these hold.
+constexpr double kSkWeightAbsTol = 2e-4;
+constexpr double kSkMeanAbsTol_m = 2e-4;
+constexpr double kSkCovRelTol = 2e-3;
+constexpr double kSkLowerBoundAbsTol = 1e-4;  // nats per point
+// Same for the double reference EM on the synthetic scan's windows.
+constexpr double kRefMeanAbsTol_m = 1e-3;
+constexpr double kRefCovRelTol = 1e-2;
+constexpr double kRefWeightAbsTol = 1e-3;
+// Held-out mean log-likelihood on a real scan: gmmx (k-means++ + 5 Lloyd iterations) and
+// scikit-learn (full k-means init) reach different local optima; gmmx must not be worse by more
+// than this many nats per point.
+constexpr double kHeldOutMarginNats = 0.1;
+
+/// Runs tests/scripts/sklearn_gmm.py; nullopt (with reason) if python or sklearn is missing.
+std::optional<json> run_sklearn(const json& spec, std::string* reason) {
+  const std::string python = GMMX_PYTHON;
+  if (!std::filesystem::exists(python)) {
+    *reason = python + " not found";
+    return std::nullopt;
+  }
+  const std::string dir = test::temp_dir("sklearn");
+  const std::string in = dir + "/in.json", out = dir + "/out.json";
+  std::ofstream(in) << spec.dump();
+  std::string output;
+  const int rc = test::run_command(python + " " + test::source_dir() + "/tests/scripts/sklearn_gmm.py " + in + " " +
+                                       out + " 2>&1",
+                                   &output);
+  if (rc == 3 || output.find("No module named") != std::string::npos) {
+    *reason = "scikit-learn unavailable: " + output;
+    return std::nullopt;
+  }
+  if (rc != 0) throw std::runtime_error("sklearn_gmm.py failed (" + std::to_string(rc) + "): " + output);
+  std::ifstream f(out);
+  return json::parse(f);
+}
+
+json points_json(const Points& p, Eigen::Index begin, Eigen::Index end) {
+  json a = json::array();
+  for (Eigen::Index i = begin; i < end; ++i) a.push_back({p(0, i), p(1, i), p(2, i)});
+  return a;
+}
+
+json gmm_init_json(const WindowGmm& g) {
+  json w = json::array(), m = json::array(), prec = json::array();
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    w.push_back(g.weights[k]);
+    m.push_back({g.means[k].x(), g.means[k].y(), g.means[k].z()});
+    const Eigen::Matrix3d P = g.covariances[k].inverse();
+    prec.push_back({{P(0, 0), P(0, 1), P(0, 2)}, {P(1, 0), P(1, 1), P(1, 2)}, {P(2, 0), P(2, 1), P(2, 2)}});
+  }
+  return {{"weights", w}, {"means", m}, {"precisions", prec}};
+}
+
+WindowGmm gmm_from_json(const json& j) {
+  WindowGmm g;
+  for (std::size_t k = 0; k < j["weights"].size(); ++k) {
+    g.weights.push_back(j["weights"][k].get<double>());
+    const auto& m = j["means"][k];
+    g.means.emplace_back(m[0].get<double>(), m[1].get<double>(), m[2].get<double>());
+    Eigen::Matrix3d c;
+    for (int r = 0; r < 3; ++r)
+      for (int s = 0; s < 3; ++s) c(r, s) = j["covariances"][k][static_cast<std::size_t>(r)][static_cast<std::size_t>(s)].get<double>();
+    g.covariances.push_back(c);
+  }
+  return g;
+}
+
+/// Windows of clustered points: planes and blobs, like a LiDAR window.
+mapping::WindowedPoints clustered_windows(std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const int sizes[3] = {900, 1400, 333};
+  const int clusters[3] = {4, 6, 3};
+  mapping::WindowedPoints wp;
+  wp.offsets.push_back(0);
+  std::vector<Eigen::Vector3f> pts;
+  for (int w = 0; w < 3; ++w) {
+    std::vector<Eigen::Vector3d> c;
+    std::vector<Eigen::Vector3d> s;
+    for (int k = 0; k < clusters[w]; ++k) {
+      c.emplace_back(3.0 * w + 4.0 * k, 2.0 * u(rng), 0.5 * u(rng));
+      s.emplace_back(0.3 + 0.2 * std::abs(u(rng)), 0.1 + 0.2 * std::abs(u(rng)), 0.02 + 0.05 * std::abs(u(rng)));
+    }
+    for (int i = 0; i < sizes[w]; ++i) {
+      const std::size_t k = static_cast<std::size_t>(i % clusters[w]);
+      pts.push_back((c[k] + s[k].cwiseProduct(Eigen::Vector3d(g(rng), g(rng), g(rng)))).cast<float>());
+    }
+    wp.offsets.push_back(pts.size());
+  }
+  wp.points.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t i = 0; i < pts.size(); ++i) wp.points.col(static_cast<Eigen::Index>(i)) = pts[i];
+  return wp;
+}
+
+class MappingFit : public ::testing::TestWithParam<test::BackendCase> {};
+
+TEST_P(MappingFit, MatchesScikitLearnFromTheSameInitialisation) {
+  rt::Runtime runtime(GetParam().options);
+  const auto wp = clustered_windows(7);
+  const int M = 5;
+  mapping::EmConfig cfg;  // sklearn defaults: tol 1e-3, max_iter 100, reg_covar 1e-6
+  const auto fits = mapping::fit_windows(runtime, wp, M, cfg);
+  json spec;
+  spec["fits"] = json::array();
+  for (std::size_t w = 0; w < wp.windows(); ++w)
+    spec["fits"].push_back({{"points", points_json(wp.points, static_cast<Eigen::Index>(wp.offsets[w]),
+                                                   static_cast<Eigen::Index>(wp.offsets[w + 1]))},
+                            {"n_components", fits[w].gmm.size()},
+                            {"max_iter", cfg.max_iter},
+                            {"tol", cfg.tol},
+                            {"reg_covar", cfg.reg_covar},
+                            {"init", gmm_init_json(fits[w].initial)}});
+  std::string reason;
+  const auto sk = run_sklearn(spec, &reason);
+  if (!sk) GTEST_SKIP() << reason;
+  for (std::size_t w = 0; w < wp.windows(); ++w) {
+    const auto& r = (*sk)["fits"][w];
+    const WindowGmm ref = gmm_from_json(r);
+    EXPECT_EQ(fits[w].iterations, r["n_iter"].get<int>()) << "window " << w;
+    EXPECT_EQ(fits[w].converged, r["converged"].get<bool>()) << "window " << w;
+    EXPECT_NEAR(fits[w].mean_log_likelihood, r["lower_bound"].get<double>(), kSkLowerBoundAbsTol) << "window " << w;
+    for (std::size_t k = 0; k < ref.size(); ++k) {
+      EXPECT_NEAR(fits[w].gmm.weights[k], ref.weights[k], kSkWeightAbsTol) << w << "/" << k;
+      EXPECT_LT((fits[w].gmm.means[k] - ref.means[k]).cwiseAbs().maxCoeff(), kSkMeanAbsTol_m) << w << "/" << k;
+      EXPECT_LT((fits[w].gmm.covariances[k] - ref.covariances[k]).cwiseAbs().maxCoeff(),
+                kSkCovRelTol * ref.covariances[k].cwiseAbs().maxCoeff())
+          << w << "/" << k;
+    }
+  }
+}
+
+TEST_P(MappingFit, SyntheticScanWindowsMatchReferenceEm) {
+  rt::Runtime runtime(GetParam().options);
+  const Frame frame = mapping::synthetic_scan();
+  mapping::MappingConfig cfg;
+  const auto split = mapping::split_scan(frame, cfg);
+  const auto wp = mapping::azimuth_windows(split.occupied, cfg.windows);
+  const auto fits = mapping::fit_windows(runtime, wp, cfg.components, cfg.em);
+  // The reference on three windows (it is slow), for the same start and iteration count.
+  for (std::size_t w : {std::size_t{0}, std::size_t{4}, std::size_t{9}}) {
+    const Points p = wp.points.middleCols(static_cast<Eigen::Index>(wp.offsets[w]),
+                                          static_cast<Eigen::Index>(wp.offsets[w + 1] - wp.offsets[w]));
+    const auto ref = reference::fit(reference::to_vectors(p), fits[w].initial, fits[w].iterations, cfg.em.tol,
+                                    cfg.em.reg_covar, /*fixed_iterations=*/true);
+    EXPECT_NEAR(fits[w].mean_log_likelihood, ref.mean_log_likelihood, 1e-3) << "window " << w;
+    for (std::size_t k = 0; k < ref.gmm.size(); ++k) {
+      EXPECT_NEAR(fits[w].gmm.weights[k], ref.gmm.weights[k], kRefWeightAbsTol) << w << "/" << k;
+      EXPECT_LT((fits[w].gmm.means[k] - ref.gmm.means[k]).cwiseAbs().maxCoeff(), kRefMeanAbsTol_m) << w << "/" << k;
+      EXPECT_LT((fits[w].gmm.covariances[k] - ref.gmm.covariances[k]).cwiseAbs().maxCoeff(),
+                kRefCovRelTol * ref.gmm.covariances[k].cwiseAbs().maxCoeff())
+          << w << "/" << k;
+    }
+  }
+}
+
+TEST_P(MappingFit, SyntheticScanGivesValidKeyframeGmms) {
+  rt::Runtime runtime(GetParam().options);
+  Frame frame = mapping::synthetic_scan();
+  frame.T_W_S = Eigen::Translation3d(10.0, -5.0, 2.0) * Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ());
+  mapping::MappingConfig cfg;
+  const auto r = mapping::fit_scan(runtime, frame, cfg);
+  const auto split = mapping::split_scan(frame, cfg);
+  EXPECT_EQ(r.occupied.support, static_cast<std::uint64_t>(split.occupied.cols()));
+  EXPECT_EQ(r.free.support, static_cast<std::uint64_t>(split.free.cols()));
+  EXPECT_EQ(r.occupied.size(), 100u);
+  EXPECT_EQ(r.free.size(), 100u);
+  EXPECT_NO_THROW(mapping::validate_gmm(r.occupied, "occupied"));
+  EXPECT_NO_THROW(mapping::validate_gmm(r.free, "free"));
+  for (const auto& w : r.occupied_windows) EXPECT_TRUE(w.converged);
+  // World frame: every free component lies at r_max from the sensor origin (within its spread).
+  for (const auto& c : r.free.components) {
+    const double d = (c.mean_vec().cast<double>() - frame.T_W_S.translation()).norm();
+    EXPECT_NEAR(d, cfg.r_max_m, 0.5);
+  }
+  // The fitted density explains the occupied points far better than a broad Gaussian would.
+  double ll = 0.0;
+  for (Eigen::Index i = 0; i < split.occupied.cols(); i += 97)
+    ll += mapping::log_density(r.occupied, frame.T_W_S * split.occupied.col(i).cast<double>());
+  EXPECT_GT(ll / std::ceil(static_cast<double>(split.occupied.cols()) / 97.0), -1.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, MappingFit, ::testing::ValuesIn(test::backend_cases()), test::backend_case_name);
+
+TEST(Merge, WeightsFollowEquationSixExactlyAndSumToOne) {
+  Gmm a, b;
+  a.support = 1234;
+  b.support = 777;
+  const float wa[3] = {0.5f, 0.3f, 0.2f};
+  const float wb[2] = {0.9f, 0.1f};
+  for (float w : wa) {
+    GaussianComponent c{};
+    c.cov[0] = c.cov[3] = c.cov[5] = 1.0f;
+    c.weight = w;
+    a.components.push_back(c);
+  }
+  for (float w : wb) {
+    GaussianComponent c{};
+    c.cov[0] = c.cov[3] = c.cov[5] = 2.0f;
+    c.weight = w;
+    b.components.push_back(c);
+  }
+  const Gmm m = mapping::merge(a, b);
+  ASSERT_EQ(m.size(), 5u);
+  EXPECT_EQ(m.support, 2011u);  // Eq. (5)
+  double sum = 0.0;
+  for (std::size_t k = 0; k < 3; ++k) {
+    EXPECT_EQ(m.components[k].weight, static_cast<float>(1234.0 * static_cast<double>(wa[k]) / 2011.0));  // Eq. (6)
+    sum += static_cast<double>(m.components[k].weight);
+  }
+  for (std::size_t k = 0; k < 2; ++k) {
+    EXPECT_EQ(m.components[3 + k].weight, static_cast<float>(777.0 * static_cast<double>(wb[k]) / 2011.0));
+    EXPECT_EQ(m.components[3 + k].cov[0], 2.0f);
+    sum += static_cast<double>(m.components[3 + k].weight);
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-6);
+  // An empty part contributes nothing.
+  const Gmm parts[3] = {a, Gmm{}, b};
+  const Gmm m3 = mapping::merge(parts);
+  EXPECT_EQ(m3.size(), 5u);
+  EXPECT_EQ(m3.components[4].weight, m.components[4].weight);
+}
+
+TEST(Merge, ScanFitWeightsAreTheWindowWeightsScaledBySupport) {
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  rt::Runtime runtime(o);
+  const Frame frame = mapping::synthetic_scan();
+  mapping::MappingConfig cfg;
+  const auto r = mapping::fit_scan(runtime, frame, cfg);
+  double sum = 0.0;
+  std::size_t k = 0;
+  for (const auto& w : r.occupied_windows) {
+    double wsum = 0.0;
+    for (int j = 0; j < w.components; ++j, ++k) wsum += static_cast<double>(r.occupied.components[k].weight);
+    // Eq. (6): a window's merged weights sum to N_w / N*.
+    EXPECT_NEAR(wsum, static_cast<double>(w.points) / static_cast<double>(r.occupied.support), 1e-6);
+    sum += wsum;
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-5);
+}
+
+TEST(Split, FarReturnsAndNoReturnsBecomeFreePointsAtRmax) {
+  Frame f;
+  f.points.resize(3, 6);
+  const float nan = std::nanf("");
+  f.points << 1, 10, nan, 0, 3, 0,  //
+      0, 0, 0, 0, 4, 0,              //
+      0, 0, 0, 0, 0, 5;              // ranges 1, 10, NaN, 0, 5, 5
+  f.no_return_dirs.resize(3, 2);
+  f.no_return_dirs << 0, 0, 0, 0, 2, 0;  // +z (not unit), and a zero direction
+  mapping::MappingConfig cfg;
+  const auto s = mapping::split_scan(f, cfg);
+  ASSERT_EQ(s.occupied.cols(), 1);
+  EXPECT_EQ(s.occupied.col(0), Eigen::Vector3f(1, 0, 0));
+  ASSERT_EQ(s.free.cols(), 4);  // 10 m, two at exactly r_max (>= r_max is free), one no-return
+  EXPECT_TRUE(s.free.col(0).isApprox(Eigen::Vector3f(5, 0, 0)));
+  EXPECT_TRUE(s.free.col(1).isApprox(Eigen::Vector3f(3, 4, 0)));
+  EXPECT_TRUE(s.free.col(3).isApprox(Eigen::Vector3f(0, 0, 5)));
+  EXPECT_EQ(s.dropped_non_finite, 1u);
+  EXPECT_EQ(s.dropped_zero_range, 2u);
+}
+
+TEST(Split, AzimuthWindowsAreConsecutiveSectors) {
+  Points p(3, 360);
+  for (int i = 0; i < 360; ++i) {
+    const double a = ((i * 7) % 360) * 3.14159265358979 / 180.0;  // scrambled order
+    p.col(i) = Eigen::Vector3f(static_cast<float>(std::cos(a)), static_cast<float>(std::sin(a)), 0.0f);
+  }
+  const auto wp = mapping::azimuth_windows(p, 4);
+  ASSERT_EQ(wp.offsets, (std::vector<std::size_t>{0, 90, 180, 270, 360}));
+  for (std::size_t w = 0; w < 4; ++w)
+    for (std::size_t i = wp.offsets[w]; i < wp.offsets[w + 1]; ++i) {
+      double a = std::atan2(wp.points(1, static_cast<Eigen::Index>(i)), wp.points(0, static_cast<Eigen::Index>(i)));
+      if (a < -1e-9) a += 2.0 * 3.14159265358979;
+      EXPECT_GE(a, static_cast<double>(w) * 3.14159265358979 / 2.0 - 1e-6);
+      EXPECT_LT(a, static_cast<double>(w + 1) * 3.14159265358979 / 2.0 - 1e-6);
+    }
+}
+
+TEST(Velodyne, HeldOutLikelihoodIsCloseToScikitLearn) {
+  GMMX_SHARED_DATA_OR_SKIP(path, "velodyne-hdl32/251370668.pcd");
+  const auto cloud = io::read_point_cloud(path);
+  // Occupied points of a 20 m mapping range (the HDL-32 scan is sparse within 5 m); every 5th
+  // point is held out.
+  mapping::MappingConfig cfg;
+  cfg.r_max_m = 20.0;
+  Frame frame;
+  frame.points = cloud.points;
+  const auto split = mapping::split_scan(frame, cfg);
+  std::vector<Eigen::Index> train_idx, test_idx;
+  for (Eigen::Index i = 0; i < split.occupied.cols(); ++i) (i % 5 == 4 ? test_idx : train_idx).push_back(i);
+  Points train(3, static_cast<Eigen::Index>(train_idx.size())), held(3, static_cast<Eigen::Index>(test_idx.size()));
+  for (std::size_t i = 0; i < train_idx.size(); ++i) train.col(static_cast<Eigen::Index>(i)) = split.occupied.col(train_idx[i]);
+  for (std::size_t i = 0; i < test_idx.size(); ++i) held.col(static_cast<Eigen::Index>(i)) = split.occupied.col(test_idx[i]);
+  const auto wp = mapping::azimuth_windows(train, cfg.windows);
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  rt::Runtime runtime(o);
+  const auto fits = mapping::fit_windows(runtime, wp, cfg.components, cfg.em);
+  json spec;
+  spec["fits"] = json::array();
+  std::vector<Gmm> ours, theirs;
+  for (std::size_t w = 0; w < wp.windows(); ++w) {
+    spec["fits"].push_back({{"points", points_json(wp.points, static_cast<Eigen::Index>(wp.offsets[w]),
+                                                   static_cast<Eigen::Index>(wp.offsets[w + 1]))},
+                            {"n_components", cfg.components},
+                            {"max_iter", cfg.em.max_iter},
+                            {"tol", cfg.em.tol},
+                            {"reg_covar", cfg.em.reg_covar},
+                            {"random_state", 0},
+                            {"init", nullptr}});
+    ours.push_back(mapping::to_gmm(fits[w].gmm, fits[w].points));
+  }
+  std::string reason;
+  const auto sk = run_sklearn(spec, &reason);
+  if (!sk) GTEST_SKIP() << reason;
+  for (std::size_t w = 0; w < wp.windows(); ++w)
+    theirs.push_back(mapping::to_gmm(gmm_from_json((*sk)["fits"][w]), fits[w].points));
+  const Gmm g_ours = mapping::merge(ours), g_theirs = mapping::merge(theirs);  // Eqs. (5)-(6)
+  mapping::validate_gmm(g_ours, "gmmx fit");
+  double ll_ours = 0.0, ll_theirs = 0.0;
+  for (Eigen::Index i = 0; i < held.cols(); ++i) {
+    ll_ours += mapping::log_density(g_ours, held.col(i).cast<double>());
+    ll_theirs += mapping::log_density(g_theirs, held.col(i).cast<double>());
+  }
+  ll_ours /= static_cast<double>(held.cols());
+  ll_theirs /= static_cast<double>(held.cols());
+  std::printf("held-out mean log-likelihood on %ld points: gmmx %.4f, scikit-learn %.4f nats\n",
+              static_cast<long>(held.cols()), ll_ours, ll_theirs);
+  EXPECT_GT(ll_ours, ll_theirs - kHeldOutMarginNats);
+}
+
+}  // namespace
+}  // namespace gmmx
