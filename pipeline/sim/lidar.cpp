@@ -1,0 +1,123 @@
+#include "pipeline/sim/lidar.h"
+
+#include <Random123/philox.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace gmmx::sim {
+
+void LidarConfig::validate() const {
+  auto bad = [](const std::string& what) { throw std::invalid_argument("LidarConfig: " + what); };
+  if (beams < 1 || beams > 4096) bad("beams must be in 1..4096");
+  if (azimuth_samples < 1 || azimuth_samples > 1 << 20) bad("azimuth_samples must be in 1..2^20");
+  if (!std::isfinite(elevation_min_deg) || !std::isfinite(elevation_max_deg) || elevation_min_deg < -90.0 ||
+      elevation_max_deg > 90.0 || elevation_max_deg < elevation_min_deg)
+    bad("need -90 <= elevation_min_deg <= elevation_max_deg <= 90");
+  if (beams > 1 && elevation_max_deg == elevation_min_deg) bad("several beams need a non-zero vertical field of view");
+  if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) bad("rate_hz must be positive");
+  if (!(max_range_m > 0.0f) || !std::isfinite(max_range_m)) bad("max_range_m must be positive and finite");
+  if (!(min_range_m >= 0.0f) || !(min_range_m < max_range_m)) bad("need 0 <= min_range_m < max_range_m");
+  if (!(range_noise_std_m >= 0.0f) || !std::isfinite(range_noise_std_m)) bad("range_noise_std_m must be >= 0");
+}
+
+Lidar::Lidar(const LidarConfig& config) : config_(config) {
+  config_.validate();
+  const int nb = config_.beams, na = config_.azimuth_samples;
+  dirs_S_.resize(3, static_cast<Eigen::Index>(nb) * na);
+  for (int a = 0; a < na; ++a) {
+    const double az = 2.0 * M_PI * a / na;
+    for (int b = 0; b < nb; ++b) {
+      const double el_deg = nb == 1 ? 0.5 * (config_.elevation_min_deg + config_.elevation_max_deg)
+                                    : config_.elevation_min_deg +
+                                          (config_.elevation_max_deg - config_.elevation_min_deg) * b / (nb - 1);
+      const double el = el_deg * M_PI / 180.0;
+      dirs_S_.col(static_cast<Eigen::Index>(a) * nb + b) =
+          Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)).cast<float>();
+    }
+  }
+  constexpr int kTile = 16;
+  trace_order_.reserve(dirs_S_.cols());
+  for (int a0 = 0; a0 < na; a0 += kTile)
+    for (int b = 0; b < nb; ++b)
+      for (int a = a0; a < std::min(na, a0 + kTile); ++a) trace_order_.push_back(static_cast<std::uint32_t>(a * nb + b));
+}
+
+float Lidar::noise(std::uint64_t sequence, std::uint32_t ray) const {
+  if (config_.range_noise_std_m == 0.0f) return 0.0f;
+  r123::Philox4x32 g;
+  const r123::Philox4x32::ctr_type c = {{ray, static_cast<std::uint32_t>(sequence),
+                                         static_cast<std::uint32_t>(sequence >> 32), 0x4c494452u /* "LIDR" */}};
+  const r123::Philox4x32::key_type k = {{static_cast<std::uint32_t>(config_.seed),
+                                         static_cast<std::uint32_t>(config_.seed >> 32)}};
+  const auto r = g(c, k);
+  // Box-Muller in double: u1 in (0, 1], u2 in [0, 1).
+  const double u1 = (static_cast<double>(r[0]) + 1.0) * (1.0 / 4294967296.0);
+  const double u2 = static_cast<double>(r[1]) * (1.0 / 4294967296.0);
+  const double z = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+  return static_cast<float>(z * static_cast<double>(config_.range_noise_std_m));
+}
+
+void Lidar::true_ranges(const RayCaster& caster, const Pose& T_W_S, float* out, const rt::ThreadBudget* budget) const {
+  const Eigen::Matrix3f R_WS = T_W_S.linear().cast<float>();
+  const Eigen::Vector3f origin_W = T_W_S.translation().cast<float>();
+  const Eigen::Matrix3Xf dirs_W = R_WS * dirs_S_;
+  caster.intersect(origin_W, dirs_W, 0.0f, config_.max_range_m, out, budget, config_.trace_mode, trace_order_.data());
+}
+
+Frame Lidar::scan(const RayCaster& caster, const Pose& T_W_S, double t_s, std::uint64_t sequence,
+                  const rt::ThreadBudget* budget) const {
+  if (!T_W_S.matrix().allFinite()) throw std::invalid_argument("Lidar::scan: pose is not finite");
+  const std::size_t n = static_cast<std::size_t>(dirs_S_.cols());
+  std::vector<float> r(n);
+  true_ranges(caster, T_W_S, r.data(), budget);
+  // Blind zone (true range < min_range_m: marked -1, discarded) and range noise, in parallel (each
+  // ray's draw depends only on (seed, sequence, ray)).
+  constexpr float kDiscard = -1.0f;
+  auto add_noise = [&](std::size_t b, std::size_t e) {
+    for (std::size_t i = b; i < e; ++i) {
+      if (r[i] == RayCaster::kNoHit) continue;
+      r[i] = r[i] < config_.min_range_m ? kDiscard
+                                        : std::max(0.0f, r[i] + noise(sequence, static_cast<std::uint32_t>(i)));
+    }
+  };
+  {
+    if (budget && budget->threads() > 1) {
+      budget->run([&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 2048),
+                          [&](const tbb::blocked_range<std::size_t>& br) { add_noise(br.begin(), br.end()); });
+      });
+    } else {
+      add_noise(0, n);
+    }
+  }
+  std::size_t hits = 0, misses = 0;
+  for (float v : r) {
+    if (v == RayCaster::kNoHit) ++misses;
+    else if (v != kDiscard) ++hits;
+  }
+  Frame f;
+  f.t = t_s;
+  f.T_W_S = T_W_S;
+  f.sequence = sequence;
+  f.points.resize(3, static_cast<Eigen::Index>(hits));
+  f.no_return_dirs.resize(3, static_cast<Eigen::Index>(misses));
+  Eigen::Index h = 0, m = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto col = static_cast<Eigen::Index>(i);
+    if (r[i] == RayCaster::kNoHit) {
+      f.no_return_dirs.col(m++) = dirs_S_.col(col);
+    } else if (r[i] != kDiscard) {
+      f.points.col(h++) = dirs_S_.col(col) * r[i];
+    }
+  }
+  return f;
+}
+
+}  // namespace gmmx::sim
