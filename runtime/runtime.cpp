@@ -110,12 +110,14 @@ Runtime::Runtime(RuntimeOptions options) : options_(options), budget_(options.th
 Runtime::~Runtime() = default;
 
 std::string Runtime::describe() const {
+  std::lock_guard lock(state_mutex_);
   if (cl_) return "opencl: " + device_->name + " [" + device_->platform + "]";
   return "cpu (" + std::to_string(budget_.threads()) + (budget_.threads() == 1 ? " thread)" : " threads)");
 }
 
 void Runtime::fall_back_to_cpu(std::string_view reason) {
   if (options_.strict) throw std::runtime_error("OpenCL backend failed: " + std::string(reason));
+  std::lock_guard lock(state_mutex_);
   const bool was_opencl = cl_ != nullptr;
   cl_.reset();
   device_.reset();

@@ -11,6 +11,7 @@
 #include <cstddef>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -72,19 +73,25 @@ class Runtime {
   Runtime(const Runtime&) = delete;
   Runtime& operator=(const Runtime&) = delete;
 
-  BackendKind backend() const { return cl_ ? BackendKind::OpenCL : BackendKind::Cpu; }
+  BackendKind backend() const { return cl_shared() ? BackendKind::OpenCL : BackendKind::Cpu; }
   /// "cpu (2 threads)" or "opencl: <device> [<platform>]".
   std::string describe() const;
   const RuntimeOptions& options() const { return options_; }
-  const std::optional<DeviceInfo>& device() const { return device_; }
+  std::optional<DeviceInfo> device() const {
+    std::lock_guard lock(state_mutex_);
+    return device_;
+  }
   /// Why the runtime is on the CPU although OpenCL was asked for or possible; empty otherwise.
-  const std::string& fallback_reason() const { return fallback_reason_; }
+  std::string fallback_reason() const {
+    std::lock_guard lock(state_mutex_);
+    return fallback_reason_;
+  }
 
   const ThreadBudget& threads() const { return budget_; }
   Profiler& profiler() { return profiler_; }
 
   /// The OpenCL state; null on the CPU backend. Only runtime/ code uses it.
-  ClContext* opencl() const { return cl_.get(); }
+  ClContext* opencl() const { return cl_shared().get(); }
 
   /// Switches to the CPU for good, printing one warning (unless quiet). Throws
   /// std::runtime_error instead when strict.
@@ -92,12 +99,16 @@ class Runtime {
 
   /// The dispatch pattern of every kernel: run on OpenCL if selected; on any exception from it, fall
   /// back (or rethrow when strict) and run the CPU body.
+  ///
+  /// A Runtime may be used from several threads at once (real-time exploration maps and plans
+  /// concurrently): the backend switch is guarded, the profiler is thread-safe, each ClContext
+  /// serialises its queue, and CPU bodies run inside the shared thread budget.
   template <class ClFn, class CpuFn>
   void dispatch(std::string_view kernel, ClFn&& on_opencl, CpuFn&& on_cpu) {
     ScopedTimer timer(&profiler_, kernel);
-    if (cl_) {
+    if (const std::shared_ptr<ClContext> cl = cl_shared()) {
       try {
-        on_opencl(*cl_);
+        on_opencl(*cl);
         return;
       } catch (const std::exception& e) {
         fall_back_to_cpu(std::string(kernel) + ": " + describe_exception(e));
@@ -110,6 +121,12 @@ class Runtime {
   RuntimeOptions options_;
   ThreadBudget budget_;
   Profiler profiler_;
+  std::shared_ptr<ClContext> cl_shared() const {
+    std::lock_guard lock(state_mutex_);
+    return cl_;
+  }
+
+  mutable std::mutex state_mutex_;  ///< guards cl_, device_ and fallback_reason_ after construction
   std::shared_ptr<ClContext> cl_;
   std::optional<DeviceInfo> device_;
   std::string fallback_reason_;

@@ -21,6 +21,11 @@ nlohmann::json to_json(const RunSummary& s) {
                         {"distance_travelled_m", s.distance_travelled_m},
                         {"keyframes", s.keyframes},
                         {"plans", s.plans},
+                        {"plans_stopped", s.plans_stopped},
+                        {"plans_late", s.plans_late},
+                        {"frames", s.frames},
+                        {"frames_dropped", s.frames_dropped},
+                        {"stopped_early", s.stopped_early},
                         {"wall_s", s.wall_s},
                         {"backend", s.backend},
                         {"stage_profile", s.stage_profile}};

@@ -49,6 +49,11 @@ struct RunSummary {
   double distance_travelled_m = 0.0;
   std::uint64_t keyframes = 0;
   std::uint64_t plans = 0;
+  std::uint64_t plans_stopped = 0;    ///< planning rounds with no feasible action
+  std::uint64_t plans_late = 0;       ///< real-time mode: plans discarded because they finished too late
+  std::uint64_t frames = 0;           ///< sensor frames mapped
+  std::uint64_t frames_dropped = 0;   ///< real-time mode: frames dropped because mapping overran
+  bool stopped_early = false;         ///< the run ended before duration_s (stuck)
   double wall_s = 0.0;
   std::string backend;
   nlohmann::json stage_profile = nlohmann::json::array();  ///< [{name, calls, mean_s, p95_s, total_s}]
