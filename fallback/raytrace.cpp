@@ -10,6 +10,10 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+// Bitwise parity with the device (kernels/raytrace.cl turns contraction off and asks for correctly
+// rounded division and sqrt): no fused multiply-adds in the shared ray math.
+#pragma GCC optimize("fp-contract=off")
+
 // Per-thread mask: a plain OR (the check avoids dirtying lines that already carry the bits).
 #define GMMX_RT_MARK(mask, word, bits)          \
   do {                                          \

@@ -3,6 +3,9 @@
  * cells near the sensor are). The grid itself is host-resident, so pass 2 (gmmx_rt_apply_cell of
  * kernels/raytrace.h) runs where the grid lives: reading back the mask moves 2 bits per cell, against
  * 40 bits per cell each way for shipping the log-odds and flags to the device and back. */
+/* Bitwise parity with the CPU fallback (compiled with fp-contract=off): no contraction into FMAs;
+ * the host builds this program with -cl-fp32-correctly-rounded-divide-sqrt. */
+#pragma OPENCL FP_CONTRACT OFF
 #define GMMX_RT_MARK(mask, word, bits)                 \
   do {                                                 \
     const uint gmmx_rt_bits_ = (bits);                 \

@@ -16,7 +16,8 @@ void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uin
   marks.assign(words, 0u);
   if (n == 0 || boxes.empty()) return;
   try {
-    cl::Kernel k = ctx.kernel("raytrace.cl", "raytrace_mark");
+    // Correctly rounded float division and sqrt, as on the CPU, so both backends pick the same voxels.
+    cl::Kernel k = ctx.kernel("raytrace.cl", "raytrace_mark", "-cl-fp32-correctly-rounded-divide-sqrt");
     const cl::Context& c = ctx.context();
     std::vector<cl_int> box_ints;
     for (const CellBox& b : boxes) {
