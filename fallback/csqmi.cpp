@@ -9,7 +9,7 @@ namespace gmmx::fallback {
 
 void csqmi_beams(const rt::ThreadBudget& budget, const rt::CsqmiGrid& grid, std::span<const float> endpoints,
                  std::span<const float> beams, int n_steps, float delta, float r_max, float inv_4s2, int band,
-                 const std::vector<float>& kern, std::span<float> out) {
+                 const std::vector<float>& kern, float certain_free_lo, float certain_occ_lo, std::span<float> out) {
   const int n_beams = static_cast<int>(beams.size() / 3);
   const std::size_t items = out.size();
   const float* lo = grid.log_odds.data();
@@ -22,7 +22,7 @@ void csqmi_beams(const rt::ThreadBudget& budget, const rt::CsqmiGrid& grid, std:
         const int e = static_cast<int>(i / static_cast<std::size_t>(n_beams));
         const int b = static_cast<int>(i % static_cast<std::size_t>(n_beams));
         out[i] = gmmx_csqmi_item(lo, obs, nx, ny, nz, gx, gy, gz, grid.resolution_m, endpoints.data(), beams.data(), e,
-                                 b, n_steps, delta, r_max, inv_4s2, band, kern.data());
+                                 b, n_steps, delta, r_max, inv_4s2, band, kern.data(), certain_free_lo, certain_occ_lo);
       }
     });
   });

@@ -12,6 +12,6 @@ namespace gmmx::fallback {
 /// Inputs validated by runtime/csqmi.cpp. out: n_endpoints * n_beams floats, endpoint-major.
 void csqmi_beams(const rt::ThreadBudget& budget, const rt::CsqmiGrid& grid, std::span<const float> endpoints,
                  std::span<const float> beams, int n_steps, float delta, float r_max, float inv_4s2, int band,
-                 const std::vector<float>& kern, std::span<float> out);
+                 const std::vector<float>& kern, float certain_free_lo, float certain_occ_lo, std::span<float> out);
 
 }  // namespace gmmx::fallback

@@ -108,9 +108,14 @@ GMMX_FN float gmmx_csqmi_finish(GMMX_PRIVATE gmmx_csqmi_acc* a, int band, float 
   return log(sum_w) + log(sum_ppk) - 2.0f * log(sum_wpk);
 }
 
-/* Occupancy probability of a cell from its log-odds; the prior 0.5 when unobserved. */
-GMMX_FN float gmmx_csqmi_occupancy(float log_odds, gmmx_csqmi_u8 observed) {
-  return observed ? 1.0f / (1.0f + exp(-log_odds)) : 0.5f;
+/* Occupancy probability of a cell from its log-odds; the prior 0.5 when unobserved. Known cells at
+ * or beyond the saturation limits (the map's clamps: such a cell cannot become more certain, so
+ * observing it yields no realisable information) count as certainly free (0) or occupied (1). */
+GMMX_FN float gmmx_csqmi_occupancy(float log_odds, gmmx_csqmi_u8 observed, float certain_free_lo, float certain_occ_lo) {
+  if (!observed) return 0.5f;
+  if (log_odds <= certain_free_lo) return 0.0f;
+  if (log_odds >= certain_occ_lo) return 1.0f;
+  return 1.0f / (1.0f + exp(-log_odds));
 }
 
 /* CSQMI of the beam from (px, py, pz) along unit (ux, uy, uz) through the grid (dims nx, ny, nz,
@@ -119,7 +124,7 @@ GMMX_FN float gmmx_csqmi_occupancy(float log_odds, gmmx_csqmi_u8 observed) {
 GMMX_FN float gmmx_csqmi_beam(const GMMX_GLOBAL float* log_odds, const GMMX_GLOBAL gmmx_csqmi_u8* observed, int nx,
                               int ny, int nz, float gx, float gy, float gz, float res, float px, float py, float pz,
                               float ux, float uy, float uz, int n_steps, float delta, float r_max, float inv_4s2,
-                              int band, const GMMX_PRIVATE float* kern) {
+                              int band, const GMMX_PRIVATE float* kern, float certain_free_lo, float certain_occ_lo) {
   gmmx_csqmi_acc acc;
   gmmx_csqmi_init(&acc);
   const float inv_res = 1.0f / res;
@@ -130,7 +135,7 @@ GMMX_FN float gmmx_csqmi_beam(const GMMX_GLOBAL float* log_odds, const GMMX_GLOB
     const int cz = (int)floor((pz + mu * uz - gz) * inv_res);
     if (cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) break; /* left the grid */
     const int i = cx + nx * (cy + ny * cz);
-    gmmx_csqmi_add(&acc, gmmx_csqmi_occupancy(log_odds[i], observed[i]), band, kern);
+    gmmx_csqmi_add(&acc, gmmx_csqmi_occupancy(log_odds[i], observed[i], certain_free_lo, certain_occ_lo), band, kern);
     if (gmmx_csqmi_blocked(&acc)) break;
   }
   return gmmx_csqmi_finish(&acc, band, delta, r_max, inv_4s2);
@@ -142,13 +147,14 @@ GMMX_FN float gmmx_csqmi_item(const GMMX_GLOBAL float* log_odds, const GMMX_GLOB
                               int ny, int nz, float gx, float gy, float gz, float res,
                               const GMMX_GLOBAL float* endpoints, const GMMX_GLOBAL float* beams, int e, int b,
                               int n_steps, float delta, float r_max, float inv_4s2, int band,
-                              const GMMX_PRIVATE float* kern) {
+                              const GMMX_PRIVATE float* kern, float certain_free_lo, float certain_occ_lo) {
   const float px = endpoints[4 * e + 0], py = endpoints[4 * e + 1], pz = endpoints[4 * e + 2];
   const float yaw = endpoints[4 * e + 3];
   const float c = cos(yaw), s = sin(yaw);
   const float bx = beams[3 * b + 0], by = beams[3 * b + 1], bz = beams[3 * b + 2];
   return gmmx_csqmi_beam(log_odds, observed, nx, ny, nz, gx, gy, gz, res, px, py, pz, c * bx - s * by,
-                         s * bx + c * by, bz, n_steps, delta, r_max, inv_4s2, band, kern);
+                         s * bx + c * by, bz, n_steps, delta, r_max, inv_4s2, band, kern, certain_free_lo,
+                         certain_occ_lo);
 }
 
 #endif /* GMMX_KERNELS_CSQMI_H */

@@ -16,7 +16,7 @@ namespace gmmx::rt {
 // runtime/csqmi_cl.cpp
 void csqmi_cl(ClContext& ctx, const CsqmiGrid& grid, std::span<const float> endpoints, std::span<const float> beams,
               int n_steps, float delta, float r_max, float inv_4s2, int band, const std::vector<float>& kern,
-              std::span<float> out);
+              float certain_free_lo, float certain_occ_lo, std::span<float> out);
 #endif
 
 namespace {
@@ -28,6 +28,9 @@ void validate_params(const CsqmiParams& p, float resolution_m) {
     throw std::invalid_argument("csqmi: grid resolution must be finite and > 0");
   if (!std::isfinite(p.r_max_m) || !(p.r_max_m > 0.0f)) throw std::invalid_argument("csqmi: r_max_m must be finite and > 0");
   if (!std::isfinite(p.step_m)) throw std::invalid_argument("csqmi: step_m is not finite");
+  if (std::isnan(p.certain_free_log_odds) || std::isnan(p.certain_occupied_log_odds) ||
+      !(p.certain_free_log_odds < p.certain_occupied_log_odds))
+    throw std::invalid_argument("csqmi: need certain_free_log_odds < certain_occupied_log_odds (not NaN)");
   if (!std::isfinite(p.noise_sigma_m) || !(p.noise_sigma_m > 0.0f))
     throw std::invalid_argument("csqmi: noise_sigma_m must be finite and > 0");
   const double steps = std::floor(static_cast<double>(p.r_max_m) / static_cast<double>(step_of(p, resolution_m)) + 1e-6);
@@ -120,7 +123,8 @@ void csqmi(Runtime& runtime, const CsqmiGrid& grid, const CsqmiParams& params, s
         "csqmi",
         [&](ClContext& ctx) {
 #ifdef GMMX_HAVE_OPENCL
-          csqmi_cl(ctx, grid, endpoints, beams, n_steps, delta, params.r_max_m, inv_4s2, band, kern, per_beam);
+          csqmi_cl(ctx, grid, endpoints, beams, n_steps, delta, params.r_max_m, inv_4s2, band, kern,
+                   params.certain_free_log_odds, params.certain_occupied_log_odds, per_beam);
 #else
           (void)ctx;
           throw std::runtime_error("csqmi: built without OpenCL");
@@ -128,7 +132,7 @@ void csqmi(Runtime& runtime, const CsqmiGrid& grid, const CsqmiParams& params, s
         },
         [&](const ThreadBudget& budget) {
           fallback::csqmi_beams(budget, grid, endpoints, beams, n_steps, delta, params.r_max_m, inv_4s2, band, kern,
-                                per_beam);
+                                params.certain_free_log_odds, params.certain_occupied_log_odds, per_beam);
         });
   }
   // Fixed-order double reduction per endpoint (independent beams are summed, Sec. V-B).

@@ -10,6 +10,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -35,6 +36,11 @@ struct CsqmiParams {
   float step_m = 0.0f;           ///< sample spacing delta along a beam; <= 0: one cell (resolution_m)
   float noise_sigma_m = 0.1f;    ///< range noise s: half a 0.2 m cell, the grid's quantisation dominates the VLP-16's 3 cm
   int band_cells = 0;            ///< |j - l| truncation; <= 0: ceil(6 sqrt(2) s / delta), where N(., 2 s^2) < 2e-8 of its peak
+  /// Known cells with log-odds <= this count as certainly free (o = 0) and those >= certain_occupied
+  /// as certainly occupied (o = 1). Off (+-inf) by default: plain CSQMI of the grid's probabilities.
+  /// The planner sets them to the map's clamps (see PlannerConfig).
+  float certain_free_log_odds = -std::numeric_limits<float>::infinity();
+  float certain_occupied_log_odds = std::numeric_limits<float>::infinity();
 };
 
 /// Samples per beam, floor(r_max / delta) (delta from params/grid).

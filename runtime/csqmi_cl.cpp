@@ -11,7 +11,7 @@ namespace gmmx::rt {
 
 void csqmi_cl(ClContext& ctx, const CsqmiGrid& grid, std::span<const float> endpoints, std::span<const float> beams,
               int n_steps, float delta, float r_max, float inv_4s2, int band, const std::vector<float>& kern,
-              std::span<float> out) {
+              float certain_free_lo, float certain_occ_lo, std::span<float> out) {
   const std::size_t n_end = endpoints.size() / 4, n_beams = beams.size() / 3, n = out.size();
   try {
     cl::Kernel k = ctx.kernel("csqmi.cl", "csqmi_beams");
@@ -45,6 +45,8 @@ void csqmi_cl(ClContext& ctx, const CsqmiGrid& grid, std::span<const float> endp
     k.setArg(a++, inv_4s2);
     k.setArg(a++, static_cast<cl_int>(band));
     k.setArg(a++, kw);
+    k.setArg(a++, certain_free_lo);
+    k.setArg(a++, certain_occ_lo);
     k.setArg(a++, result);
     auto lock = ctx.lock();
     const cl::CommandQueue& q = ctx.queue();

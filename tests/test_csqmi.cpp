@@ -1,6 +1,7 @@
 // CSQMI (kernels/csqmi.h, runtime/csqmi.h): the banded, scaled float kernel against the term-by-term
 // double closed form (tests/reference), both against exact Cauchy-Schwarz QMI by enumerating every
 // occupancy configuration of short beams, and backend parity.
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -242,6 +243,29 @@ TEST_P(CsqmiBackend, ParityWithCpuOnRandomEndpointsAndTheDefaultBeamSubset) {
     EXPECT_NEAR(got[static_cast<std::size_t>(e)], ref[static_cast<std::size_t>(e)], kParityTol * 480);
     EXPECT_GT(ref[static_cast<std::size_t>(e)], 0.0);
   }
+}
+
+TEST_P(CsqmiBackend, SaturatedCellsCountAsCertainWhenAsked) {
+  RandomGrid g(8);
+  std::fill(g.observed.begin(), g.observed.end(), std::uint8_t{1});
+  std::fill(g.log_odds.begin(), g.log_odds.end(), -2.0f);  // every cell at OctoMap's free clamp
+  g.log_odds[static_cast<std::size_t>(15 + 24 * (10 + 20 * 6))] = 3.6f;  // one cell at the occupied clamp
+  rt::Runtime runtime(GetParam().options);
+  const auto beams = rt::lidar_beam_subset(4, 16, 0.26f);
+  const std::vector<float> ep = {0.2f, 0.1f, 0.0f, 0.3f};
+  std::vector<double> plain(1), certain(1);
+  rt::CsqmiParams params;
+  rt::csqmi(runtime, g.view(), params, ep, beams, plain);
+  params.certain_free_log_odds = -1.95f;
+  params.certain_occupied_log_odds = 3.45f;
+  rt::csqmi(runtime, g.view(), params, ep, beams, certain);
+  EXPECT_GT(plain[0], 10.0);         // p = 0.12 cells are uncertain to plain CSQMI
+  EXPECT_NEAR(certain[0], 0.0, 1e-5);  // certain cells carry no information
+  g.log_odds[static_cast<std::size_t>(13 + 24 * (10 + 20 * 6))] = -1.0f;  // a partly observed cell on a beam
+  rt::csqmi(runtime, g.view(), params, ep, std::vector<float>{1, 0, 0}, certain);
+  EXPECT_GT(certain[0], 1e-3);
+  params.certain_free_log_odds = NAN;
+  EXPECT_THROW(rt::csqmi(runtime, g.view(), params, ep, beams, plain), std::invalid_argument);
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, CsqmiBackend, ::testing::ValuesIn(test::backend_cases()), test::backend_case_name);

@@ -14,6 +14,9 @@ void PlannerConfig::validate() const {
   auto fail = [](const std::string& what) { throw std::invalid_argument("PlannerConfig: " + what); };
   if (!std::isfinite(collision_radius_m) || collision_radius_m < 0.0) fail("collision_radius_m must be finite and >= 0");
   if (!std::isfinite(alpha) || alpha < 0.0) fail("alpha must be finite and >= 0");
+  if (std::isnan(certain_free_log_odds) || std::isnan(certain_occupied_log_odds) ||
+      !(certain_free_log_odds < certain_occupied_log_odds))
+    fail("need certain_free_log_odds < certain_occupied_log_odds");
   if (beam_elevations < 1 || beam_azimuths < 1) fail("beam_elevations and beam_azimuths must be >= 1");
   if (!std::isfinite(path_step_cells) || path_step_cells <= 0.0 || path_step_cells > 1.0)
     fail("path_step_cells must be in (0, 1] so that no cell is skipped");
@@ -124,7 +127,10 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
                            grid.spec.resolution_m};
     std::vector<double> info(feasible.size());
-    rt::csqmi(runtime_, cg, config_.csqmi, endpoints, beams_, info);
+    rt::CsqmiParams params = config_.csqmi;
+    params.certain_free_log_odds = config_.certain_free_log_odds;
+    params.certain_occupied_log_odds = config_.certain_occupied_log_odds;
+    rt::csqmi(runtime_, cg, params, endpoints, beams_, info);
     for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
   }
   // Alg. 1 line 8: V = d(xi_0) - d(xi_tau); zero where either distance is unknown (no frontier, or a

@@ -32,6 +32,13 @@ struct PlannerConfig {
   /// for V: avoid myopic decisions) without drowning I.
   double alpha = 10.0;
   rt::CsqmiParams csqmi;              ///< r_max 5 m (the paper's mapping range), s = 0.1 m, one-cell steps
+  /// For I, known cells at the map's log-odds clamps count as certain: a clamped cell cannot become
+  /// more certain, so observing it yields no realisable information. Without this, CSQMI of free
+  /// cells at OctoMap's clamp p = 0.1192 (~3 nats per 5 m beam) swamps that of unknown space and
+  /// the planner prefers long views through mapped free space to unexplored space. Just inside
+  /// OctoMap's clamps logit(0.1192) = -2.0 and logit(0.971) = 3.51; +-inf gives plain CSQMI.
+  float certain_free_log_odds = -1.95f;
+  float certain_occupied_log_odds = 3.45f;
   int beam_elevations = 8;            ///< beam subset: 8 of the VLP-16's 16 rings ...
   int beam_azimuths = 60;             ///< ... times 60 azimuths (every 6 deg): 480 beams, 1/60 of a sweep, enough to resolve a 0.2 m cell at 2 m
   double beam_half_fov_rad = 0.2617993877991494;  ///< +-15 deg, the VLP-16's vertical field of view

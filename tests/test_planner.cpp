@@ -1,0 +1,244 @@
+// The exploration planner (Algorithm 1, Eq. 9) on hand-made grids.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+
+#include <Random123/philox.h>
+#include <gtest/gtest.h>
+
+#include "pipeline/planner/planner.h"
+#include "runtime/runtime.h"
+#include "support/test_support.h"
+
+namespace gmmx::planner {
+namespace {
+
+// Backends compute the same float CSQMI; summed over 480 beams the totals agree to ~1e-4 relative.
+constexpr double kScoreParityRelTol = 1e-3;
+
+/// A dense test grid with box painting.
+struct TestGrid {
+  GridSpec spec;
+  std::vector<float> log_odds;
+  std::vector<std::uint8_t> observed;
+  TestGrid(const Eigen::Vector3i& dims, const Eigen::Vector3f& origin, float res) {
+    spec.dims = dims;
+    spec.origin = origin;
+    spec.resolution_m = res;
+    log_odds.assign(spec.cell_count(), 0.0f);
+    observed.assign(spec.cell_count(), 0);
+  }
+  void set(std::size_t i, CellClass c) {
+    observed[i] = c == CellClass::Unknown ? 0 : 1;
+    // OctoMap's clamps, where a well-observed cell ends up: logit(0.971), logit(0.1192)
+    log_odds[i] = c == CellClass::Occupied ? 3.511f : c == CellClass::Free ? -2.0f : 0.0f;
+  }
+  /// Paints every cell whose centre lies in [lo, hi).
+  void paint(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, CellClass c) {
+    for (int z = 0; z < spec.dims.z(); ++z)
+      for (int y = 0; y < spec.dims.y(); ++y)
+        for (int x = 0; x < spec.dims.x(); ++x) {
+          const Eigen::Vector3f p = spec.center_of(x, y, z);
+          if ((p.array() >= lo.array()).all() && (p.array() < hi.array()).all()) set(spec.linear(x, y, z), c);
+        }
+  }
+  void fill(CellClass c) {
+    for (std::size_t i = 0; i < spec.cell_count(); ++i) set(i, c);
+  }
+  GridView view() const {
+    GridView v;
+    v.spec = spec;
+    v.log_odds = log_odds.data();
+    v.observed = observed.data();
+    return v;
+  }
+  Box box() const { return {spec.origin, spec.max_corner()}; }
+};
+
+/// A known free corridor along x, walled in, with unknown space on one side (+y or -y).
+TestGrid corridor(float unknown_side) {
+  TestGrid g({80, 70, 20}, {-8.0f, -7.0f, -2.0f}, 0.2f);
+  g.fill(CellClass::Occupied);
+  g.paint({-6.0f, -3.5f, -1.0f}, {6.0f, 3.5f, 1.0f}, CellClass::Free);
+  if (unknown_side > 0) g.paint({-6.0f, 3.5f, -1.0f}, {6.0f, 7.0f, 1.0f}, CellClass::Unknown);
+  else g.paint({-6.0f, -7.0f, -1.0f}, {6.0f, -3.5f, 1.0f}, CellClass::Unknown);
+  return g;
+}
+
+rt::Runtime cpu_runtime() {
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  o.threads = 2;
+  return rt::Runtime(o);
+}
+
+/// Brute-force clearance check of a position against every occupied/unknown cell centre nearby.
+bool point_clear(const TestGrid& g, const Eigen::Vector3d& p, double radius) {
+  const GridView v = g.view();
+  const Eigen::Vector3i c = g.spec.cell_of(p.cast<float>());
+  if (!g.spec.in_bounds(c.x(), c.y(), c.z())) return false;
+  const int reach = static_cast<int>(std::ceil(radius / static_cast<double>(g.spec.resolution_m))) + 1;
+  for (int dz = -reach; dz <= reach; ++dz)
+    for (int dy = -reach; dy <= reach; ++dy)
+      for (int dx = -reach; dx <= reach; ++dx) {
+        const int x = c.x() + dx, y = c.y() + dy, z = c.z() + dz;
+        if (!g.spec.in_bounds(x, y, z)) continue;
+        if (v.classify(g.spec.linear(x, y, z)) == CellClass::Free) continue;
+        if ((g.spec.center_of(x, y, z).cast<double>() - p).norm() < radius) return false;
+      }
+  return true;
+}
+
+bool candidate_clear(const TestGrid& g, const Candidate& c, double radius) {
+  for (double t = 0.0; t <= c.primitive.duration_s(); t += 0.01)
+    if (!point_clear(g, c.primitive.at(t).position, radius)) return false;
+  for (double t = 0.0; t <= c.stopping_path_duration_s(); t += 0.01)
+    if (!point_clear(g, c.stopping_path_position(t), radius)) return false;
+  return true;
+}
+
+TEST(Planner, TurnsTowardUnknownSpaceInAKnownCorridor) {
+  auto runtime = cpu_runtime();
+  Planner planner(runtime);
+  for (float side : {1.0f, -1.0f}) {
+    const TestGrid g = corridor(side);
+    const State start = State::hover({0.0, 0.0, 0.0}, 0.0);
+    const PlanResult r = planner.plan(g.view(), g.box(), start);
+    ASSERT_FALSE(r.stopped);
+    ASSERT_GE(r.chosen, 0);
+    const Eigen::Vector3d end = r.trajectory.at(r.trajectory.duration_s()).position;
+    EXPECT_GT(static_cast<double>(side) * end.y(), 0.5) << "side " << side << " chose library " << r.scores[static_cast<std::size_t>(r.chosen)].library_id
+                                   << " omega " << r.scores[static_cast<std::size_t>(r.chosen)].action.omega_radps;
+    EXPECT_GT(r.frontier_cells, 0u);
+    if (std::getenv("GMMX_PLANNER_DEBUG"))
+      for (std::size_t i = 0; i < r.scores.size(); ++i)
+        if (r.scores[i].feasible) {
+          const auto e = r.candidates[i].primitive.at(r.candidates[i].primitive.duration_s()).position;
+          std::printf("lib %d idx %d vx %.2f vz %.2f w %.2f end (%.2f %.2f %.2f) I %.3f V %.3f obj %.3f\n", r.scores[i].library_id,
+                      r.scores[i].index, r.scores[i].action.v_x_mps, r.scores[i].action.v_z_mps, r.scores[i].action.omega_radps,
+                      e.x(), e.y(), e.z(), r.scores[i].information_nats, r.scores[i].frontier_reward_m, r.scores[i].objective);
+        }
+    // The choice is the argmax of Eq. (9) over the feasible candidates; infeasible ones score 0.
+    const auto& best = r.scores[static_cast<std::size_t>(r.chosen)];
+    EXPECT_NEAR(best.objective, best.information_nats + planner.config().alpha * best.frontier_reward_m, 1e-9);
+    int feasible = 0;
+    for (const auto& s : r.scores) {
+      if (s.feasible) {
+        ++feasible;
+        EXPECT_LE(s.objective, best.objective);
+      } else {
+        EXPECT_EQ(s.information_nats, 0.0);
+        EXPECT_EQ(s.frontier_reward_m, 0.0);
+      }
+    }
+    EXPECT_GT(feasible, 3);
+    EXPECT_LT(feasible, 65);  // the vertical and the long turning primitives hit the floor, ceiling or walls
+  }
+}
+
+TEST(Planner, NeverReturnsAnActionThatComesCloserThanTheCollisionRadius) {
+  auto runtime = cpu_runtime();
+  PlannerConfig cfg;
+  Planner planner(runtime, cfg);
+  r123::Philox4x32 rng;
+  for (unsigned trial = 0; trial < 4; ++trial) {
+    TestGrid g({70, 70, 30}, {-7.0f, -7.0f, -3.0f}, 0.2f);
+    g.fill(CellClass::Free);
+    g.paint({-7.0f, -7.0f, -3.0f}, {7.0f, 7.0f, -2.0f}, CellClass::Occupied);  // floor
+    // Random occupied pillars and unknown blocks.
+    for (unsigned k = 0; k < 14; ++k) {
+      const auto u = rng({{trial, k, 0, 0}}, {{77u, 1u}});
+      const float x = -6.0f + 12.0f * static_cast<float>(u[0] >> 8) / 16777216.0f;
+      const float y = -6.0f + 12.0f * static_cast<float>(u[1] >> 8) / 16777216.0f;
+      if (std::hypot(x, y) < 1.5f) continue;  // keep the start clear
+      const float w = 0.3f + 0.8f * static_cast<float>(u[2] >> 8) / 16777216.0f;
+      g.paint({x - w, y - w, -3.0f}, {x + w, y + w, 3.0f}, (u[3] & 1u) ? CellClass::Occupied : CellClass::Unknown);
+    }
+    const State start = State::hover({0.0, 0.0, 0.0}, 0.3 * trial);
+    const PlanResult r = planner.plan(g.view(), g.box(), start);
+    int feasible = 0, infeasible = 0;
+    for (std::size_t i = 0; i < r.candidates.size(); ++i) {
+      if (r.scores[i].feasible) {
+        ++feasible;
+        EXPECT_TRUE(candidate_clear(g, r.candidates[i], cfg.collision_radius_m)) << "trial " << trial << " candidate " << i;
+        EXPECT_GE(r.scores[i].min_clearance_m, cfg.collision_radius_m);
+      } else {
+        ++infeasible;
+      }
+    }
+    EXPECT_GT(feasible, 0) << trial;
+    EXPECT_GT(infeasible, 0) << trial;
+    ASSERT_FALSE(r.stopped);
+    EXPECT_TRUE(candidate_clear(g, r.candidates[static_cast<std::size_t>(r.chosen)], cfg.collision_radius_m));
+  }
+}
+
+TEST(Planner, StopsWhenNothingIsFeasible) {
+  auto runtime = cpu_runtime();
+  Planner planner(runtime);
+  TestGrid g({40, 40, 20}, {-4.0f, -4.0f, -2.0f}, 0.2f);  // all unknown
+  State start = State::hover({0.1, -0.2, 0.3}, 1.0);
+  start.velocity = {0.5, 0.2, 0.0};
+  const PlanResult r = planner.plan(g.view(), g.box(), start);
+  EXPECT_TRUE(r.stopped);
+  EXPECT_EQ(r.chosen, -1);
+  ASSERT_EQ(r.scores.size(), 65u);
+  for (const auto& s : r.scores) {
+    EXPECT_FALSE(s.feasible);
+    EXPECT_EQ(s.information_nats, 0.0);
+    EXPECT_EQ(s.frontier_reward_m, 0.0);
+  }
+  EXPECT_LT((r.trajectory.at(0.0).position - start.position).norm(), 1e-12);
+  EXPECT_LT((r.trajectory.at(0.0).velocity - start.velocity).norm(), 1e-12);
+  EXPECT_LT(r.trajectory.derivative(1, r.trajectory.duration_s()).norm(), 1e-9);  // it stops
+  // A start outside the grid is also infeasible everywhere (paths must stay in the grid).
+  TestGrid free_grid({40, 40, 20}, {-4.0f, -4.0f, -2.0f}, 0.2f);
+  free_grid.fill(CellClass::Free);
+  EXPECT_TRUE(planner.plan(free_grid.view(), free_grid.box(), State::hover({50, 0, 0}, 0)).stopped);
+}
+
+TEST(Planner, RejectsBadInput) {
+  auto runtime = cpu_runtime();
+  PlannerConfig cfg;
+  cfg.collision_radius_m = -1.0;
+  EXPECT_THROW(Planner(runtime, cfg), std::invalid_argument);
+  cfg = {};
+  cfg.path_step_cells = 2.0;  // would skip cells
+  EXPECT_THROW(Planner(runtime, cfg), std::invalid_argument);
+  Planner planner(runtime);
+  const TestGrid g = corridor(1.0f);
+  State bad = State::hover({0, 0, 0}, 0);
+  bad.yaw = NAN;
+  EXPECT_THROW(planner.plan(g.view(), g.box(), bad), std::invalid_argument);
+  GridView empty;
+  EXPECT_THROW(planner.plan(empty, g.box(), State::hover({0, 0, 0}, 0)), std::invalid_argument);
+}
+
+class PlannerBackend : public ::testing::TestWithParam<test::BackendCase> {};
+
+TEST_P(PlannerBackend, ScoresMatchTheCpuBackend) {
+  auto cpu = cpu_runtime();
+  rt::Runtime runtime(GetParam().options);
+  for (auto metric : {FrontierMetric::Euclidean, FrontierMetric::Geodesic}) {
+    PlannerConfig cfg;
+    cfg.frontier_metric = metric;
+    Planner a(cpu, cfg), b(runtime, cfg);
+    const TestGrid g = corridor(1.0f);
+    const State start = State::hover({-1.0, 0.5, 0.0}, 0.2);
+    const PlanResult ra = a.plan(g.view(), g.box(), start), rb = b.plan(g.view(), g.box(), start);
+    ASSERT_EQ(ra.scores.size(), rb.scores.size());
+    for (std::size_t i = 0; i < ra.scores.size(); ++i) {
+      EXPECT_EQ(ra.scores[i].feasible, rb.scores[i].feasible);
+      EXPECT_NEAR(ra.scores[i].information_nats, rb.scores[i].information_nats,
+                  kScoreParityRelTol * (1.0 + std::abs(ra.scores[i].information_nats)));
+      EXPECT_DOUBLE_EQ(ra.scores[i].frontier_reward_m, rb.scores[i].frontier_reward_m);
+    }
+    EXPECT_EQ(ra.chosen, rb.chosen);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, PlannerBackend, ::testing::ValuesIn(test::backend_cases()), test::backend_case_name);
+
+}  // namespace
+}  // namespace gmmx::planner
