@@ -67,10 +67,16 @@ TEST_P(GmmSample, SampleStatisticsMatchTheComponent) {
     gmm.components[0].weight = 1.0f;
     const int n = 20000;
     const Points pts = sample_gmm(runtime, gmm, n, 1000 + std::uint64_t(trial));
-    const Eigen::Matrix3Xd x = pts.cast<double>();
-    const Eigen::Vector3d mean = x.rowwise().mean();
-    const Eigen::Matrix3Xd d = x.colwise() - mean;
-    const Eigen::Matrix3d cov = d * d.transpose() / double(n - 1);
+    // Plain loops (a dynamic-size Eigen product trips a GCC 12 AVX-512 maybe-uninitialized warning).
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (int i = 0; i < n; ++i) mean += pts.col(i).cast<double>();
+    mean /= double(n);
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d d = pts.col(i).cast<double>() - mean;
+      cov += d * d.transpose();
+    }
+    cov /= double(n - 1);
     const Eigen::Matrix3d sigma = gmm.components[0].cov_mat().cast<double>();
     const Eigen::Vector3d mu = gmm.components[0].mean_vec().cast<double>();
     for (int i = 0; i < 3; ++i) {

@@ -189,3 +189,22 @@ class Ledger {
 };
 
 }  // namespace gmmx::link
+
+namespace gmmx {
+// The link's types and entry points, also under gmmx:: for pipeline code (the generic names
+// encode/decode/Message/Header stay in gmmx::link).
+using link::decode_changeset;
+using link::decode_keyframe;
+using link::decode_raw_scan;
+using link::encode_changeset;
+using link::encode_keyframe;
+using link::encode_raw_scan;
+using link::Ledger;
+using link::LinkError;
+using link::load_map;
+using link::MessageKind;
+using link::OgChangeset;
+using link::RawScan;
+using link::save_map;
+using link::VoxelUpdate;
+}  // namespace gmmx

@@ -1,0 +1,69 @@
+#pragma once
+// Reconstruction of occupancy from the GMM map (Section IV-B, Fig. 4c-d): samples of each keyframe's
+// occupied GMM G are ray traced as hits and samples of its free GMM F as free-space rays, each to that
+// keyframe's own sensor origin, with the batched ray-tracing kernel (runtime/raytrace.h) into the
+// LocalGrid (pipeline/map/local_grid.h).
+//
+// How many samples: a mixture fitted on N points is resampled with sample_ratio * N points (the
+// paper resamples as many points as were fitted), so a component m of a keyframe gets about
+// sample_ratio * pi_m * N samples (largest-remainder apportionment over the selected components,
+// pipeline/map/gmm_sampling.h). The samples of a component are a pure function of (seed, keyframe
+// id, G or F, component index): reconstructing the same region twice gives the same grid, on every
+// backend.
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+
+#include "pipeline/keyframe.h"
+#include "pipeline/map/gmm_map.h"
+#include "pipeline/map/local_grid.h"
+
+namespace gmmx {
+
+namespace rt {
+class Runtime;
+}
+
+struct ReconstructionOptions {
+  std::uint64_t seed = 0;     ///< Philox seed of the resampling
+  double sample_ratio = 1.0;  ///< samples per fitted point (paper: 1, as many as the scan had)
+  /// Rays longer than this are cut there and become free rays (OctoMap's maxrange); <= 0: no cut.
+  /// Off by default: samples of G lie within about r_max of their origin by construction.
+  float max_range_m = -1.0f;
+
+  /// Throws std::invalid_argument on a negative or non-finite ratio.
+  void validate() const;
+};
+
+struct ReconstructionStats {
+  std::size_t keyframes = 0;       ///< keyframes that contributed
+  std::size_t components = 0;      ///< components sampled
+  std::size_t samples_occupied = 0;
+  std::size_t samples_free = 0;
+  std::size_t cells_free = 0;      ///< cell updates of the ray tracing (runtime/raytrace.h)
+  std::size_t cells_occupied = 0;
+};
+
+/// Fills the novel boxes of a recenter (LocalGrid::recenter's result) from GmmMap::submap of their
+/// world boxes: samples each selected keyframe's components and ray traces them to its sensor origin,
+/// clipped to the novel boxes. Nothing happens for an empty list or map.
+ReconstructionStats reconstruct_novel_boxes(rt::Runtime& runtime, const GmmMap& map, LocalGrid& grid,
+                                            std::span<const NovelBox> novel, const ReconstructionOptions& options = {});
+
+/// Reconstructs a whole grid (e.g. LocalGrid::covering(box)) from the map: every keyframe component
+/// whose origin -> mean segment meets the grid's box is sampled and ray traced, clipped to the grid.
+ReconstructionStats reconstruct_region(rt::Runtime& runtime, const GmmMap& map, LocalGrid& grid,
+                                       const ReconstructionOptions& options = {});
+
+/// Traces the given submap (GmmMap::submap's result) into the grid, clipped to the local cell boxes
+/// (empty: the whole grid). The building block of the two above.
+ReconstructionStats reconstruct_submap(rt::Runtime& runtime, const Submap& submap, LocalGrid& grid,
+                                       std::span<const CellBox> boxes, const ReconstructionOptions& options = {});
+
+/// MCG-mode insertion of the current frame through its fresh GMMs: samples the keyframe's G (hits)
+/// and F (free rays) and ray traces them from its sensor origin into the whole grid.
+ReconstructionStats insert_keyframe(rt::Runtime& runtime, const Keyframe& keyframe, LocalGrid& grid,
+                                    const ReconstructionOptions& options = {});
+
+}  // namespace gmmx
