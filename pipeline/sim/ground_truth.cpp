@@ -41,7 +41,10 @@ MeshVoxels::MeshVoxels(const TriangleMesh& mesh, const Box& box, float resolutio
   spec_.dims = n.cast<int>().cwiseMax(1);
   cls_.assign(spec_.cell_count(), static_cast<std::uint8_t>(CellClass::Unknown));
   mesh.validate("MeshVoxels mesh");
-  const Eigen::Vector3f half = Eigen::Vector3f::Constant(0.5f * resolution_m);
+  // Cells are tested slightly enlarged (by 1e-4 of the resolution): a surface lying exactly on a
+  // cell face then marks the cells on both sides instead of possibly neither after rounding of the
+  // cell centres, so the occupied cells always form a closed barrier for the flood fill.
+  const Eigen::Vector3f half = Eigen::Vector3f::Constant(0.5f * resolution_m * (1.0f + 1e-4f));
   for (Eigen::Index t = 0; t < mesh.triangles.cols(); ++t) {
     const Eigen::Vector3f a = mesh.vertices.col(mesh.triangles(0, t));
     const Eigen::Vector3f b = mesh.vertices.col(mesh.triangles(1, t));

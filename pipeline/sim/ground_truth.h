@@ -1,7 +1,8 @@
 #pragma once
 // Ground truth for reconstruction accuracy (Section VI, Fig. 6): the world mesh voxelised on the
 // lattice of a GridSpec. A cell is Occupied if any triangle overlaps it (exact triangle/box overlap,
-// Akenine-Moller's separating-axis test), Free if it is reachable from the seed points through
+// Akenine-Moller's separating-axis test, on the cell enlarged by 1e-4 of the resolution so a surface
+// exactly on a cell face cannot slip between two cells), Free if it is reachable from the seed points through
 // non-occupied cells (6-connected flood fill: the cave's interior), and Unknown otherwise (rock, or
 // space not connected to the seeds). view() exposes it as a GridView (Occupied/Free log-odds +-10),
 // the type pipeline/map/roc.h's occupancy_auc scores a reconstruction against.
