@@ -31,8 +31,10 @@
 
 #define GMMX_RT_MARK_FREE 1u
 #define GMMX_RT_MARK_OCCUPIED 2u
-/* "Never" for an axis that does not move; larger than any t in [0, 1]. */
-#define GMMX_RT_T_NEVER 3.0e38f
+/* "Never" for an axis that does not move (and the cap of any crossing parameter); far beyond any t
+ * in [0, 1]. GMMX_RT_T_DONE marks an axis with no steps left and exceeds every live value. */
+#define GMMX_RT_T_NEVER 1.0e30f
+#define GMMX_RT_T_DONE 2.0e38f
 
 GMMX_FN int gmmx_rt_clampi(int v, int lo, int hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
@@ -64,6 +66,9 @@ GMMX_FN void gmmx_rt_axis_setup(float s, float d, int c, GMMX_PRIVATE float* t_n
     *t_delta = GMMX_RT_T_NEVER;
     *t_next = GMMX_RT_T_NEVER;
   }
+  /* A denormal component gives inf (or NaN from 0 * inf): cap both, so comparisons stay ordered. */
+  if (!(*t_delta < GMMX_RT_T_NEVER)) *t_delta = GMMX_RT_T_NEVER;
+  if (!(*t_next < GMMX_RT_T_NEVER)) *t_next = GMMX_RT_T_NEVER;
 }
 
 GMMX_FN int gmmx_rt_floor_to_int(float v) {
@@ -131,26 +136,40 @@ GMMX_FN int gmmx_rt_trace_box(float sx, float sy, float sz, float ex, float ey, 
   const int stepz_lin = (uz > cz ? 1 : -1) * nx * ny;
   const int steps = rx + ry + rz;
   const int last_occupied = end_occupied && end_inside;
+  /* An axis without steps left is never chosen: its next crossing is pushed beyond any live one
+   * (live crossings stay below steps * GMMX_RT_T_NEVER << GMMX_RT_T_DONE; an exhausted value stays
+   * below FLT_MAX because it is pushed once and never advanced again). */
+  if (rx == 0) tnx = GMMX_RT_T_DONE;
+  if (ry == 0) tny = GMMX_RT_T_DONE;
+  if (rz == 0) tnz = GMMX_RT_T_DONE;
 
   int lin = cx + nx * (cy + ny * cz);
+  /* Marks of consecutive cells in one mask word are gathered in a register and ORed once. */
+  gmmx_u32 word = (gmmx_u32)lin >> 4;
+  gmmx_u32 bits = 0u;
   for (int k = 0; k < steps; ++k) {
-    GMMX_RT_MARK(mask, (gmmx_u32)lin >> 4, GMMX_RT_MARK_FREE << (2u * ((gmmx_u32)lin & 15u)));
-    if (rx > 0 && (ry == 0 || tnx <= tny) && (rz == 0 || tnx <= tnz)) {
-      lin += stepx;
-      tnx += tdx;
-      --rx;
-    } else if (ry > 0 && (rz == 0 || tny <= tnz)) {
-      lin += stepy_lin;
-      tny += tdy;
-      --ry;
-    } else {
-      lin += stepz_lin;
-      tnz += tdz;
-      --rz;
+    bits |= GMMX_RT_MARK_FREE << (2u * ((gmmx_u32)lin & 15u));
+    /* Smallest next crossing, ties to the lower axis. (A fully arithmetic select was measured
+     * slower: it puts compare -> convert -> multiply -> add on the loop-carried chain, while the
+     * branches are speculated past.) */
+    const int ax = (tnx <= tny && tnx <= tnz) ? 0 : (tny <= tnz ? 1 : 2);
+    lin += ax == 0 ? stepx : (ax == 1 ? stepy_lin : stepz_lin);
+    rx -= ax == 0 ? 1 : 0;
+    ry -= ax == 1 ? 1 : 0;
+    rz -= ax == 2 ? 1 : 0;
+    /* Advance the chosen axis; an axis that just ran out of steps jumps past every live crossing. */
+    tnx = ax == 0 ? (rx > 0 ? tnx + tdx : GMMX_RT_T_DONE) : tnx;
+    tny = ax == 1 ? (ry > 0 ? tny + tdy : GMMX_RT_T_DONE) : tny;
+    tnz = ax == 2 ? (rz > 0 ? tnz + tdz : GMMX_RT_T_DONE) : tnz;
+    const gmmx_u32 w = (gmmx_u32)lin >> 4;
+    if (w != word) {
+      GMMX_RT_MARK(mask, word, bits);
+      word = w;
+      bits = 0u;
     }
   }
-  GMMX_RT_MARK(mask, (gmmx_u32)lin >> 4,
-               (last_occupied ? GMMX_RT_MARK_OCCUPIED : GMMX_RT_MARK_FREE) << (2u * ((gmmx_u32)lin & 15u)));
+  bits |= (last_occupied ? GMMX_RT_MARK_OCCUPIED : GMMX_RT_MARK_FREE) << (2u * ((gmmx_u32)lin & 15u));
+  GMMX_RT_MARK(mask, word, bits);
   return steps + 1;
 }
 
