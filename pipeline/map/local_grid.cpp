@@ -127,12 +127,12 @@ std::vector<CellBox> box_difference(const CellBox& b_new, const CellBox& b_old) 
   const Eigen::Vector3i ihi = b_new.hi.cwiseMin(b_old.hi);
   // Region still unconstrained on the axes already handled: b_new on later axes, the intersection on
   // earlier ones.
+  if ((ilo.array() >= ihi.array()).any()) {  // disjoint boxes: all of b_new is new, as one box
+    out.push_back(b_new);
+    return out;
+  }
   CellBox base = b_new;
   for (int a = 0; a < 3; ++a) {
-    if (ilo[a] >= ihi[a]) {  // no overlap on this axis: everything left is new
-      out.push_back(base);
-      return out;
-    }
     if (b_new.lo[a] < ilo[a]) {  // the slab below the overlap
       CellBox s = base;
       s.hi[a] = ilo[a];
