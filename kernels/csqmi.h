@@ -57,6 +57,13 @@ GMMX_FN void gmmx_csqmi_init(GMMX_PRIVATE gmmx_csqmi_acc* a) {
 
 /* Adds the next cell along the beam with occupancy o; kern[d] = K(d delta) for d = 0..band. */
 GMMX_FN void gmmx_csqmi_add(GMMX_PRIVATE gmmx_csqmi_acc* a, float o, int band, const GMMX_PRIVATE float* kern) {
+  if (o == 0.0f) { /* certainly free: P = W = 0, F and R unchanged; only the ring advances */
+    const int s0 = a->count & (GMMX_CSQMI_MAX_BAND - 1);
+    a->ring_p[s0] = 0.0f;
+    a->ring_w[s0] = 0.0f;
+    a->count += 1;
+    return;
+  }
   const float q = o * o + (1.0f - o) * (1.0f - o); /* >= 1/2 */
   const float P = o * a->F;                          /* p(e_k) */
   const float W = a->R * (o * o / q);                /* w_k / C */

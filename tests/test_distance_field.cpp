@@ -183,6 +183,35 @@ TEST(Frontiers, MaskAndFieldsMatchBruteForce) {
   }
 }
 
+TEST(Frontiers, QueriedDistancesEqualTheFieldAtTheQueryCells) {
+  Rng r(7);
+  const Map m({16, 13, 9}, 0.2, 0.1, r);
+  const GridView v = m.view();
+  const rt::ThreadBudget budget(2);
+  const auto mask = frontier_mask(v, {m.spec.origin, m.spec.max_corner()}, budget);
+  std::vector<Eigen::Vector3f> queries;
+  for (int k = 0; k < 40; ++k) {
+    const Eigen::Vector3f u(static_cast<float>(r()), static_cast<float>(r()), static_cast<float>(r()));
+    queries.push_back(m.spec.origin + (m.spec.max_corner() - m.spec.origin).cwiseProduct(u * 1.2f - Eigen::Vector3f::Constant(0.1f)));
+  }
+  for (auto metric : {FrontierMetric::Euclidean, FrontierMetric::Geodesic}) {
+    const auto field = site_distance(v, mask, metric, budget);
+    const auto at = site_distance_at(v, mask, metric, queries, budget);
+    ASSERT_EQ(at.size(), queries.size());
+    int inside = 0;
+    for (std::size_t k = 0; k < queries.size(); ++k) {
+      const float expect = field.at_world(queries[k]);
+      if (std::isinf(expect)) {
+        EXPECT_TRUE(std::isinf(at[k])) << k;
+      } else {
+        EXPECT_FLOAT_EQ(at[k], expect) << k;
+        ++inside;
+      }
+    }
+    EXPECT_GT(inside, 10);
+  }
+}
+
 TEST(Frontiers, GridEdgeIsNotAFrontierAndBoundsRestrict) {
   Rng r(5);
   Map m({10, 10, 6}, 0.0, 0.0, r);  // all known free: no frontier at all

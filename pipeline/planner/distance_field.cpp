@@ -1,6 +1,7 @@
 #include "pipeline/planner/distance_field.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cmath>
 #include <functional>
 #include <queue>
@@ -35,6 +36,17 @@ struct Envelope {
   /// d[q] = min_p (q - p)^2 + f[p] over the finite f[p] (Felzenszwalb-Huttenlocher, Alg. DT(f)).
   /// Boundaries in double: f + q^2 are exact integers in float, their quotients are not.
   void transform(int n) {
+    // Fast paths: a line of sites only (common in unknown space) or without any site.
+    bool all_zero = true, none = true;
+    for (int q = 0; q < n; ++q) {
+      const float fq = f[static_cast<std::size_t>(q)];
+      all_zero = all_zero && fq == 0.0f;
+      none = none && !(fq < kInfiniteDistance);
+    }
+    if (all_zero || none) {
+      std::fill(d.begin(), d.begin() + n, all_zero ? 0.0f : kInfiniteDistance);
+      return;
+    }
     int k = -1;
     for (int q = 0; q < n; ++q) {
       const float fq = f[static_cast<std::size_t>(q)];
@@ -202,7 +214,10 @@ std::vector<std::uint8_t> frontier_mask(const GridView& grid, const Box& bounds,
   return mask;
 }
 
-DistanceField geodesic_distance(const GridView& grid, const std::vector<std::uint8_t>& sites) {
+namespace {
+
+/// Dijkstra from the free sites; stops early once every cell in `targets` (if any) is settled.
+DistanceField dijkstra(const GridView& grid, const std::vector<std::uint8_t>& sites, std::vector<std::size_t> targets) {
   check_grid(grid);
   const GridSpec& spec = grid.spec;
   const std::size_t n = spec.cell_count();
@@ -223,10 +238,15 @@ DistanceField geodesic_distance(const GridView& grid, const std::vector<std::uin
     }
   const double res = spec.resolution_m;
   const double step[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
+  std::sort(targets.begin(), targets.end());
+  targets.erase(std::unique(targets.begin(), targets.end()), targets.end());
+  std::size_t unsettled = targets.size();
+  const bool early_stop = !targets.empty();
   while (!heap.empty()) {
     const auto [d, i] = heap.top();
     heap.pop();
     if (d > dist[i]) continue;  // stale entry
+    if (early_stop && std::binary_search(targets.begin(), targets.end(), i) && --unsettled == 0) break;
     const int x = static_cast<int>(i % static_cast<std::size_t>(nx));
     const int y = static_cast<int>((i / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny));
     const int z = static_cast<int>(i / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny)));
@@ -247,6 +267,60 @@ DistanceField geodesic_distance(const GridView& grid, const std::vector<std::uin
   (void)nz;
   for (std::size_t i = 0; i < n; ++i) field.distance_m[i] = static_cast<float>(dist[i]);
   return field;
+}
+
+}  // namespace
+
+DistanceField geodesic_distance(const GridView& grid, const std::vector<std::uint8_t>& sites) {
+  return dijkstra(grid, sites, {});
+}
+
+std::vector<float> site_distance_at(const GridView& grid, const std::vector<std::uint8_t>& sites, FrontierMetric metric,
+                                    const std::vector<Eigen::Vector3f>& queries, const rt::ThreadBudget& budget) {
+  check_grid(grid);
+  const GridSpec& spec = grid.spec;
+  if (sites.size() != spec.cell_count()) throw std::invalid_argument("site_distance_at: site mask size differs from the grid");
+  std::vector<float> out(queries.size(), kInfiniteDistance);
+  std::vector<std::size_t> cells;  // query cell per query, or SIZE_MAX outside
+  cells.reserve(queries.size());
+  for (const auto& q : queries) {
+    const Eigen::Vector3i c = q.allFinite() ? spec.cell_of(q) : Eigen::Vector3i(-1, -1, -1);
+    cells.push_back(spec.in_bounds(c.x(), c.y(), c.z()) ? spec.linear(c.x(), c.y(), c.z()) : SIZE_MAX);
+  }
+  std::vector<std::size_t> inside;
+  for (std::size_t c : cells)
+    if (c != SIZE_MAX) inside.push_back(c);
+  if (inside.empty()) return out;
+  DistanceField field;
+  if (metric == FrontierMetric::Geodesic) {
+    field = dijkstra(grid, sites, inside);
+  } else {
+    std::vector<Eigen::Vector3i> list;
+    const int nx = spec.dims.x(), ny = spec.dims.y();
+    for (std::size_t i = 0; i < sites.size(); ++i)
+      if (sites[i])
+        list.emplace_back(static_cast<int>(i % static_cast<std::size_t>(nx)),
+                          static_cast<int>((i / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny)),
+                          static_cast<int>(i / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny))));
+    if (list.size() * inside.size() > 8 * spec.cell_count()) {
+      field = site_distance(grid, sites, metric, budget);
+    } else {
+      for (std::size_t k = 0; k < cells.size(); ++k) {
+        if (cells[k] == SIZE_MAX || list.empty()) continue;
+        const std::size_t c = cells[k];
+        const Eigen::Vector3i q(static_cast<int>(c % static_cast<std::size_t>(nx)),
+                                static_cast<int>((c / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny)),
+                                static_cast<int>(c / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny))));
+        int best = std::numeric_limits<int>::max();
+        for (const auto& p : list) best = std::min(best, (p - q).squaredNorm());
+        out[k] = std::sqrt(static_cast<float>(best)) * spec.resolution_m;  // as euclidean_field: sqrt(d2) * res
+      }
+      return out;
+    }
+  }
+  for (std::size_t k = 0; k < cells.size(); ++k)
+    if (cells[k] != SIZE_MAX) out[k] = field.distance_m[cells[k]];
+  return out;
 }
 
 DistanceField site_distance(const GridView& grid, const std::vector<std::uint8_t>& sites, FrontierMetric metric,

@@ -60,6 +60,13 @@ enum class FrontierMetric {
 DistanceField site_distance(const GridView& grid, const std::vector<std::uint8_t>& sites, FrontierMetric metric,
                             const rt::ThreadBudget& budget);
 
+/// The distances (m) that site_distance()'s field holds at the cells containing the query points
+/// (+inf outside the grid), computed for the queries only: Euclidean by scanning the site list (or
+/// the EDT when sites x queries exceeds 8 x cells), geodesic by Dijkstra stopped once every query
+/// cell is settled. This is what the planner needs for V (a few dozen points).
+std::vector<float> site_distance_at(const GridView& grid, const std::vector<std::uint8_t>& sites, FrontierMetric metric,
+                                    const std::vector<Eigen::Vector3f>& queries, const rt::ThreadBudget& budget);
+
 /// Geodesic distance from the sites through known free cells, Dijkstra on the 26-neighbourhood with
 /// edge weights res * sqrt(|dx| + |dy| + |dz|). Sites must be free cells (others are ignored).
 DistanceField geodesic_distance(const GridView& grid, const std::vector<std::uint8_t>& sites);

@@ -90,7 +90,6 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   {
     rt::ScopedTimer t(profiler, "planner.frontiers");
     frontiers_ = frontier_mask(grid, bounds, budget);
-    frontier_distance_ = site_distance(grid, frontiers_, config_.frontier_metric, budget);
   }
   result.frontier_cells = static_cast<std::size_t>(std::count(frontiers_.begin(), frontiers_.end(), std::uint8_t{1}));
   {
@@ -134,12 +133,23 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
   }
   // Alg. 1 line 8: V = d(xi_0) - d(xi_tau); zero where either distance is unknown (no frontier, or a
-  // geodesic field that does not reach the point).
-  result.start_frontier_distance_m = frontier_distance_.at_world(start.position.cast<float>());
+  // geodesic field that does not reach the point). d is evaluated at the start and the feasible
+  // endpoints only (site_distance_at), not as a whole field.
+  std::vector<float> d_frontier;
+  {
+    rt::ScopedTimer t(profiler, "planner.frontier_distance");
+    std::vector<Eigen::Vector3f> queries{start.position.cast<float>()};
+    for (std::size_t i : feasible) {
+      const MotionPrimitive& p = result.candidates[i].primitive;
+      queries.push_back(p.derivative(0, p.duration_s()).head<3>().cast<float>());
+    }
+    d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
+  }
+  result.start_frontier_distance_m = d_frontier[0];
   const double d0 = result.start_frontier_distance_m;
-  for (std::size_t i : feasible) {
-    const MotionPrimitive& p = result.candidates[i].primitive;
-    const double d1 = frontier_distance_.at_world(p.derivative(0, p.duration_s()).head<3>().cast<float>());
+  for (std::size_t k = 0; k < feasible.size(); ++k) {
+    const std::size_t i = feasible[k];
+    const double d1 = d_frontier[k + 1];
     CandidateScore& s = result.scores[i];
     s.frontier_reward_m = std::isfinite(d0) && std::isfinite(d1) ? d0 - d1 : 0.0;
     s.objective = s.information_nats + config_.alpha * s.frontier_reward_m;  // Eq. (9)

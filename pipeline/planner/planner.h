@@ -90,9 +90,9 @@ class Planner {
   PlanResult plan(const GridView& grid, const Box& bounds, const State& start);
 
   const PlannerConfig& config() const { return config_; }
-  /// Fields of the last plan() (for plots and debugging).
+  /// The obstacle field and frontier mask of the last plan() (for plots and debugging; the frontier
+  /// distance field itself is site_distance(grid, frontiers(), metric)).
   const DistanceField& obstacle_field() const { return obstacles_; }
-  const DistanceField& frontier_field() const { return frontier_distance_; }
   const std::vector<std::uint8_t>& frontiers() const { return frontiers_; }
 
  private:
@@ -100,7 +100,6 @@ class Planner {
   PlannerConfig config_;
   std::vector<float> beams_;
   DistanceField obstacles_;
-  DistanceField frontier_distance_;
   std::vector<std::uint8_t> frontiers_;
 };
 

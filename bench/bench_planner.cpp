@@ -1,0 +1,208 @@
+// One planning step of Algorithm 1 on a 100 x 100 x 60 local grid (0.2 m, the paper's 20 x 20 x 12 m):
+// obstacle EDT, frontiers and their field, 65 primitives with stopping checks, CSQMI at every
+// feasible endpoint; per backend, 2 threads. Beside it: the distance transform alone against
+// scipy.ndimage.distance_transform_edt on the same mask (timed inside /usr/bin/python3, start-up
+// excluded), and the CSQMI kernel's beams per second per backend. Setup is excluded from timing.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Random123/philox.h>
+
+#include "pipeline/planner/planner.h"
+#include "runtime/csqmi.h"
+#include "runtime/runtime.h"
+
+namespace {
+
+using namespace gmmx;
+using namespace gmmx::planner;
+
+/// A cave-like local grid: two crossing tunnels (radius 2.6 m) with boulders, observed within 7 m of
+/// the robot at the centre (walls occupied at OctoMap's clamp, free space at its free clamp), the
+/// rest unknown.
+struct CaveGrid {
+  GridSpec spec;
+  std::vector<float> log_odds;
+  std::vector<std::uint8_t> observed;
+  CaveGrid() {
+    spec.dims = {100, 100, 60};
+    spec.origin = {-10.0f, -10.0f, -6.0f};
+    spec.resolution_m = 0.2f;
+    const std::size_t n = spec.cell_count();
+    log_odds.assign(n, 0.0f);
+    observed.assign(n, 0);
+    r123::Philox4x32 rng;
+    std::vector<Eigen::Vector3f> boulders;
+    for (unsigned k = 0; k < 12; ++k) {
+      const auto u = rng({{k, 0, 0, 0}}, {{2019u, 5u}});
+      auto f = [](std::uint32_t v) { return static_cast<float>(v >> 8) / 16777216.0f; };
+      const float along = -6.0f + 12.0f * f(u[0]);
+      if (std::abs(along) < 1.5f) continue;
+      boulders.push_back((u[1] & 1u) ? Eigen::Vector3f(along, -1.5f + 3.0f * f(u[2]), -1.5f + 3.0f * f(u[3]))
+                                     : Eigen::Vector3f(-1.5f + 3.0f * f(u[2]), along, -1.5f + 3.0f * f(u[3])));
+    }
+    for (int z = 0; z < spec.dims.z(); ++z)
+      for (int y = 0; y < spec.dims.y(); ++y)
+        for (int x = 0; x < spec.dims.x(); ++x) {
+          const Eigen::Vector3f p = spec.center_of(x, y, z);
+          if (p.norm() > 7.0f) continue;  // not yet observed
+          const float r_tunnel = std::min(std::hypot(p.y(), p.z()), std::hypot(p.x(), p.z()));
+          bool occupied = r_tunnel > 2.6f;
+          for (const auto& b : boulders) occupied = occupied || (p - b).norm() < 0.5f;
+          if (r_tunnel > 3.0f) continue;  // rock behind the wall is never seen
+          const std::size_t i = spec.linear(x, y, z);
+          observed[i] = 1;
+          log_odds[i] = occupied ? 3.511f : -2.0f;
+        }
+  }
+  GridView view() const {
+    GridView v;
+    v.spec = spec;
+    v.log_odds = log_odds.data();
+    v.observed = observed.data();
+    return v;
+  }
+  std::vector<std::uint8_t> obstacle_mask() const {
+    std::vector<std::uint8_t> m(spec.cell_count());
+    for (std::size_t i = 0; i < m.size(); ++i) m[i] = view().classify(i) != CellClass::Free;
+    return m;
+  }
+};
+
+const CaveGrid& cave() {
+  static const CaveGrid g;
+  return g;
+}
+
+std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state) {
+  rt::RuntimeOptions o;
+  o.backend = opencl ? rt::BackendChoice::OpenCL : rt::BackendChoice::Cpu;
+  o.threads = 2;
+  o.quiet = true;
+  auto r = std::make_unique<rt::Runtime>(o);
+  if (opencl && r->backend() != rt::BackendKind::OpenCL) {
+    state.SkipWithError(("no OpenCL device: " + r->fallback_reason()).c_str());
+    return nullptr;
+  }
+  return r;
+}
+
+void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric) {
+  auto runtime = make_runtime(opencl, state);
+  if (!runtime) return;
+  PlannerConfig cfg;
+  cfg.frontier_metric = metric;
+  Planner planner(*runtime, cfg);
+  const CaveGrid& g = cave();
+  const Box bounds{g.spec.origin, g.spec.max_corner()};
+  const State start = State::hover({0.0, 0.0, 0.0}, 0.3);
+  PlanResult r = planner.plan(g.view(), bounds, start);  // warm-up: OpenCL program build
+  for (auto _ : state) {
+    r = planner.plan(g.view(), bounds, start);
+    benchmark::DoNotOptimize(r.chosen);
+  }
+  int feasible = 0;
+  for (const auto& s : r.scores) feasible += s.feasible;
+  state.counters["feasible"] = feasible;
+  state.counters["frontier_cells"] = static_cast<double>(r.frontier_cells);
+  state.counters["plans_per_s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(runtime->describe());
+}
+
+void BM_DistanceTransform(benchmark::State& state, int threads) {
+  const auto mask = cave().obstacle_mask();
+  std::vector<float> out(mask.size());
+  const rt::ThreadBudget budget(threads);
+  for (auto _ : state) {
+    squared_distance_transform(mask.data(), cave().spec.dims, out.data(), budget);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["voxels_per_s"] =
+      benchmark::Counter(static_cast<double>(mask.size()), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+/// scipy.ndimage.distance_transform_edt on the identical mask; each iteration's time is measured
+/// inside Python (time.perf_counter around the call), so interpreter start-up is excluded.
+void BM_DistanceTransform_Scipy(benchmark::State& state) {
+  const auto mask = cave().obstacle_mask();
+  const std::string dir = std::filesystem::temp_directory_path() / "gmmx_bench_planner";
+  std::filesystem::create_directories(dir);
+  {
+    std::ofstream f(dir + "/mask.bin", std::ios::binary);
+    f.write(reinterpret_cast<const char*>(mask.data()), static_cast<std::streamsize>(mask.size()));
+  }
+  {
+    std::ofstream f(dir + "/edt.py");
+    f << "import sys, time, numpy as np, scipy.ndimage as nd\n"
+         "m = np.fromfile('" << dir << "/mask.bin', dtype=np.uint8).reshape(60, 100, 100) == 0\n"
+         "nd.distance_transform_edt(m)\n"
+         "for _ in range(int(sys.argv[1])):\n"
+         "    t = time.perf_counter(); nd.distance_transform_edt(m); print(time.perf_counter() - t)\n";
+  }
+  const int reps = 5;
+  FILE* p = popen(("/usr/bin/python3 " + dir + "/edt.py " + std::to_string(reps * 4)).c_str(), "r");
+  if (!p) {
+    state.SkipWithError("cannot run /usr/bin/python3");
+    return;
+  }
+  std::vector<double> times;
+  double t = 0.0;
+  while (std::fscanf(p, "%lf", &t) == 1) times.push_back(t);
+  if (pclose(p) != 0 || times.empty()) {
+    state.SkipWithError("scipy is unavailable");
+    return;
+  }
+  std::size_t k = 0;
+  for (auto _ : state) state.SetIterationTime(times[k++ % times.size()]);
+  state.counters["voxels_per_s"] =
+      benchmark::Counter(static_cast<double>(mask.size()), benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_Csqmi(benchmark::State& state, bool opencl) {
+  auto runtime = make_runtime(opencl, state);
+  if (!runtime) return;
+  const CaveGrid& g = cave();
+  // The endpoints of the 65 candidates from the centre.
+  const auto cands = build_action_space(State::hover({0.0, 0.0, 0.0}, 0.3), {});
+  std::vector<float> endpoints;
+  for (const auto& c : cands) {
+    const Eigen::Vector4d e = c.primitive.derivative(0, c.primitive.duration_s());
+    for (int a = 0; a < 4; ++a) endpoints.push_back(static_cast<float>(e[a]));
+  }
+  const PlannerConfig cfg;
+  const auto beams = rt::lidar_beam_subset(cfg.beam_elevations, cfg.beam_azimuths, static_cast<float>(cfg.beam_half_fov_rad));
+  const std::size_t cells = g.spec.cell_count();
+  const rt::CsqmiGrid cg{{g.log_odds.data(), cells}, {g.observed.data(), cells}, g.spec.dims, g.spec.origin, g.spec.resolution_m};
+  rt::CsqmiParams params = cfg.csqmi;
+  params.certain_free_log_odds = cfg.certain_free_log_odds;
+  params.certain_occupied_log_odds = cfg.certain_occupied_log_odds;
+  std::vector<double> info(cands.size());
+  rt::csqmi(*runtime, cg, params, endpoints, beams, info);  // warm-up
+  for (auto _ : state) {
+    rt::csqmi(*runtime, cg, params, endpoints, beams, info);
+    benchmark::DoNotOptimize(info.data());
+  }
+  state.counters["beams_per_s"] = benchmark::Counter(static_cast<double>(cands.size() * beams.size() / 3),
+                                                     benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(runtime->describe());
+}
+
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DistanceTransform, threads2, 2)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DistanceTransform_Scipy)->UseManualTime()->Iterations(20)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Csqmi, cpu, false)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Csqmi, opencl, true)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
