@@ -81,6 +81,7 @@ gmmx_set_target_properties(gmmx_pipeline)
 file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)
 add_executable(gmmx ${GMMX_CLI_SOURCES})
 target_link_libraries(gmmx PRIVATE gmmx_pipeline CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(gmmx PRIVATE GMMX_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gmmx_set_target_properties(gmmx)
 
 if(GMMX_BUILD_TESTS)

@@ -68,6 +68,8 @@ def load_trials(root):
     trials = []
     for name in sorted(os.listdir(trials_dir)):
         d = os.path.join(trials_dir, name)
+        if not os.path.isdir(d):
+            continue  # per-trial logs sit beside the trial directories
         sp, mp = os.path.join(d, "summary.json"), os.path.join(d, "metrics.csv")
         if not (os.path.exists(sp) and os.path.exists(mp)):
             print(f"warning: {d} is incomplete (no summary.json or metrics.csv); skipped", file=sys.stderr)
@@ -181,7 +183,7 @@ def main(argv):
         for row in study.get("rows", []):
             w, wl = row["auc_windowed"], row["auc_windowless"]
             dec = 100.0 * (wl - w) / wl if wl else float("nan")
-            lines.append(f"| {row['resolution_m']} | {w:.4f} | {wl:.4f} | {dec:.2f} |")
+            lines.append(f"| {row['resolution_m']:.2g} | {w:.4f} | {wl:.4f} | {dec:.2f} |")
         lines.append("")
         lines.append(f"Fit time per scan: windowed {study.get('fit_windowed_s', float('nan')):.4f} s, windowless "
                      f"{study.get('fit_windowless_s', float('nan')):.4f} s (paper: {PAPER['fit_windowed_s']} s vs "

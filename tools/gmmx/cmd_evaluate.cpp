@@ -1,0 +1,169 @@
+// gmmx evaluate: the Section VI campaign. Both methods, several start poses, N trials each, run as
+// parallel `gmmx explore` processes; then the windowed vs windowless AUC study and the report
+// (tools/scripts/report.py: markdown + plots with the paper's figures beside gmmx's).
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <fcntl.h>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "pipeline/explore/auc_study.h"
+#include "pipeline/sim/lidar.h"
+#include "pipeline/sim/ray_caster.h"
+#include "pipeline/sim/world.h"
+#include "tools/gmmx/cli.h"
+
+extern char** environ;
+
+namespace gmmx::cli {
+namespace {
+
+struct EvaluateArgs {
+  std::string world = "cave";
+  int trials = 10;
+  int starts = 3;
+  double duration_s = 1500.0;
+  std::string out = "out/evaluate";
+  std::string modes = "mcg,og";
+  int jobs = 0;
+  std::uint64_t seed = 1;
+  bool skip_auc = false;
+};
+
+std::string self_exe() {
+  std::error_code ec;
+  const auto p = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find the gmmx executable: " + ec.message());
+  return p.string();
+}
+
+pid_t spawn(const std::vector<std::string>& argv, const std::string& log_path) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, argv[0].c_str(), &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) throw std::runtime_error("cannot start " + argv[0] + ": " + std::strerror(rc));
+  return pid;
+}
+
+const Command kEvaluate{
+    "evaluate", "run the paper's Section VI campaign (MCG vs OG trials, AUC study) and write a report",
+    [](CLI::App& sub, const Globals& globals) -> std::function<int()> {
+      auto args = std::make_shared<EvaluateArgs>();
+      sub.add_option("--world", args->world, "built-in world or mesh file")->capture_default_str();
+      sub.add_option("--trials", args->trials, "trials per start pose and method")->check(CLI::PositiveNumber)->capture_default_str();
+      sub.add_option("--starts", args->starts, "start poses used (the world's first N)")->check(CLI::PositiveNumber)->capture_default_str();
+      sub.add_option("--duration", args->duration_s, "simulated seconds per trial")->check(CLI::PositiveNumber)->capture_default_str();
+      sub.add_option("--out", args->out, "output directory")->capture_default_str();
+      sub.add_option("--modes", args->modes, "comma-separated methods: mcg, og")->capture_default_str();
+      sub.add_option("--jobs", args->jobs, "trials run at once (default: thread budget / threads per trial)");
+      sub.add_option("--seed", args->seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();
+      sub.add_flag("--skip-auc", args->skip_auc, "skip the windowed vs windowless AUC study");
+      return [args, &globals] {
+        namespace fs = std::filesystem;
+        rt::Runtime runtime(globals.runtime_options());
+        const sim::World world = sim::load_world(args->world, 1);
+        if (args->starts > static_cast<int>(world.starts.size()))
+          throw std::invalid_argument("--starts " + std::to_string(args->starts) + ": world " + world.name + " declares " +
+                                      std::to_string(world.starts.size()) + " start poses");
+        std::vector<std::string> modes;
+        {
+          std::stringstream ss(args->modes);
+          std::string m;
+          while (std::getline(ss, m, ','))
+            if (m == "mcg" || m == "og")
+              modes.push_back(m);
+            else
+              throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg or og)");
+        }
+        if (modes.empty()) throw std::invalid_argument("--modes: no method given");
+        const int budget = runtime.threads().threads();
+        const int jobs = args->jobs > 0 ? args->jobs : budget;
+        const int threads_per_trial = std::max(1, budget / jobs);
+        fs::create_directories(fs::path(args->out) / "trials");
+
+        struct Trial {
+          std::string name;
+          std::vector<std::string> argv;
+        };
+        std::deque<Trial> queue;
+        const std::string exe = self_exe();
+        for (int k = 0; k < args->starts; ++k)
+          for (int i = 0; i < args->trials; ++i)
+            for (const auto& m : modes) {
+              Trial t;
+              t.name = m + "-s" + std::to_string(k) + "-t" + std::to_string(i);
+              const std::string dir = (fs::path(args->out) / "trials" / t.name).string();
+              t.argv = {exe, "-q", "--backend", globals.backend, "--threads", std::to_string(threads_per_trial),
+                        "explore", "--world", args->world, "--mode", m, "--start", std::to_string(k),
+                        "--seed", std::to_string(args->seed + static_cast<std::uint64_t>(i)),
+                        "--duration", std::to_string(args->duration_s), "--out", dir, "--no-plots",
+                        "--cloud-points", "0"};
+              queue.push_back(std::move(t));
+            }
+        const std::size_t total = queue.size();
+        std::printf("evaluate: %zu trials of %.0f s on %s, %d at a time with %d thread(s) each\n", total,
+                    args->duration_s, world.name.c_str(), jobs, threads_per_trial);
+        std::map<pid_t, std::string> running;
+        std::size_t finished = 0, failed = 0;
+        while (!queue.empty() || !running.empty()) {
+          while (!queue.empty() && static_cast<int>(running.size()) < jobs) {
+            Trial t = std::move(queue.front());
+            queue.pop_front();
+            const std::string log = (fs::path(args->out) / "trials" / (t.name + ".log")).string();
+            running[spawn(t.argv, log)] = t.name;
+          }
+          int status = 0;
+          const pid_t pid = ::wait(&status);
+          if (pid < 0) break;
+          const auto it = running.find(pid);
+          if (it == running.end()) continue;
+          ++finished;
+          const bool ok = WIFEXITED(status) && (WEXITSTATUS(status) == 0 || WEXITSTATUS(status) == 3);
+          if (!ok) ++failed;
+          if (!globals.quiet)
+            std::printf("  [%zu/%zu] %s %s\n", finished, total, it->second.c_str(),
+                        ok ? (WEXITSTATUS(status) == 3 ? "done (collision)" : "done") : "FAILED (see its .log)");
+          running.erase(it);
+        }
+        if (!args->skip_auc) {
+          sim::RayCaster caster(world.mesh);
+          sim::Lidar lidar;
+          const Frame frame = lidar.scan(caster, world.starts.front().pose(), 0.0, 0, &runtime.threads());
+          explore::AucStudyConfig auc_config;
+          auc_config.seed = args->seed;
+          const auto study = explore::auc_study(runtime, frame, auc_config);
+          std::ofstream f(fs::path(args->out) / "auc_study.json");
+          f << explore::to_json(study).dump(2) << '\n';
+          std::printf("AUC study: windowed fit %.4f s, windowless %.4f s\n", study.fit_windowed_s, study.fit_windowless_s);
+          for (const auto& row : study.rows)
+            std::printf("  %.1f m: AUC windowed %.4f, windowless %.4f\n", static_cast<double>(row.resolution_m),
+                        row.auc_windowed, row.auc_windowless);
+        }
+        const std::string script = std::string(GMMX_SOURCE_DIR) + "/tools/scripts/report.py";
+        if (fs::exists(script) && fs::exists("/usr/bin/python3")) {
+          const std::string cmd = "/usr/bin/python3 '" + script + "' '" + args->out + "'";
+          if ((std::fflush(stdout), std::system(cmd.c_str())) != 0) std::fprintf(stderr, "gmmx: the report script failed\n");
+        } else {
+          std::fprintf(stderr, "gmmx: report skipped (%s or /usr/bin/python3 not found)\n", script.c_str());
+        }
+        std::printf("evaluate: %zu of %zu trials succeeded; outputs in %s\n", total - failed, total, args->out.c_str());
+        return failed == 0 ? 0 : 1;
+      };
+    }};
+
+}  // namespace
+}  // namespace gmmx::cli

@@ -1,0 +1,242 @@
+// gmmx explore: one closed-loop exploration run in a simulated world (MCG or OG mode), and
+// gmmx profile: the per-stage table of a finished run.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/explore/explorer.h"
+#include "pipeline/io/point_cloud_io.h"
+#include "pipeline/map/gmm_sampling.h"
+#include "tools/gmmx/cli.h"
+
+namespace gmmx::cli {
+namespace {
+
+std::vector<double> parse_numbers(const std::string& text, std::size_t count, const char* what) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    double v = 0.0;
+    try {
+      v = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != item.size() || !std::isfinite(v))
+      throw std::invalid_argument(std::string(what) + ": '" + item + "' is not a finite number");
+    out.push_back(v);
+  }
+  if (out.size() != count)
+    throw std::invalid_argument(std::string(what) + ": expected " + std::to_string(count) + " comma-separated numbers");
+  return out;
+}
+
+std::string human_bytes(double b) {
+  char buf[32];
+  if (b >= 1e9)
+    std::snprintf(buf, sizeof buf, "%.2f GB", b / 1e9);
+  else if (b >= 1e6)
+    std::snprintf(buf, sizeof buf, "%.2f MB", b / 1e6);
+  else if (b >= 1e3)
+    std::snprintf(buf, sizeof buf, "%.1f kB", b / 1e3);
+  else
+    std::snprintf(buf, sizeof buf, "%.0f B", b);
+  return buf;
+}
+
+struct ExploreArgs {
+  std::string world = "cave";
+  std::string mode = "mcg";
+  double duration_s = 300.0;
+  std::uint64_t seed = 1;
+  int start = 0;
+  std::string start_pose;
+  std::string out = "out/explore";
+  bool realtime = false;
+  bool plots = true;
+  std::size_t cloud_points = 1000000;
+  std::string non_keyframes = "raw";
+  std::string frontier = "";
+};
+
+/// The script directory: beside the source tree the binary was built from, or GMMX_SCRIPTS_DIR.
+std::string scripts_dir() {
+  if (const char* d = std::getenv("GMMX_SCRIPTS_DIR"); d && *d) return d;
+  return std::string(GMMX_SOURCE_DIR) + "/tools/scripts";
+}
+
+void write_outputs(const explore::Explorer& ex, const std::string& out, const ExploreArgs& args, rt::Runtime& runtime,
+                   bool quiet) {
+  namespace fs = std::filesystem;
+  const auto& keyframes = ex.gmm_map().keyframes();
+  if (!keyframes.empty()) {
+    save_map((fs::path(out) / "map.gmmx").string(), keyframes);
+    std::vector<SampleSource> sources;
+    for (const auto& kf : keyframes) sources.push_back({&kf.occupied, keyframe_stream(kf.id, false)});
+    if (args.cloud_points > 0) {
+      io::PointCloud cloud;
+      cloud.points = sample_gmms(runtime, sources, args.cloud_points, args.seed).points;
+      io::write_point_cloud((fs::path(out) / "map_cloud.ply").string(), cloud);
+    }
+  }
+  if (ex.og_map().global().known_cells() > 0) {
+    std::vector<Eigen::Vector3f> occupied;
+    const float threshold = ex.local_grid().occupied_threshold_log_odds();
+    ex.og_map().global().for_each_known([&](const Eigen::Vector3i& key, float l) {
+      if (l > threshold) occupied.push_back(ex.og_map().global().center_of(key));
+    });
+    io::PointCloud cloud;
+    cloud.points.resize(3, static_cast<Eigen::Index>(occupied.size()));
+    for (std::size_t i = 0; i < occupied.size(); ++i) cloud.points.col(static_cast<Eigen::Index>(i)) = occupied[i];
+    io::write_point_cloud((fs::path(out) / "og_voxels.ply").string(), cloud);
+  }
+  {
+    std::ofstream f(fs::path(out) / "ledger.csv");
+    ex.ledger().write_csv(f);
+  }
+  {
+    std::ofstream f(fs::path(out) / "profile.txt");
+    f << runtime.profiler().table();
+  }
+  if (args.plots) {
+    const std::string script = scripts_dir() + "/plot_run.py";
+    if (!fs::exists(script) || !fs::exists("/usr/bin/python3")) {
+      if (!quiet) std::fprintf(stderr, "gmmx: plots skipped (%s or /usr/bin/python3 not found)\n", script.c_str());
+    } else {
+      const std::string cmd = "/usr/bin/python3 '" + script + "' '" + out + "'" + (quiet ? " > /dev/null" : "");
+      if ((std::fflush(stdout), std::system(cmd.c_str())) != 0 && !quiet)
+        std::fprintf(stderr, "gmmx: plotting failed (is python3-matplotlib installed? tools/setup installs it)\n");
+    }
+  }
+}
+
+const Command kExplore{
+    "explore", "run one simulated exploration (MCG or OG mapping) and write its trajectory, metrics and maps",
+    [](CLI::App& sub, const Globals& globals) -> std::function<int()> {
+      auto args = std::make_shared<ExploreArgs>();
+      sub.add_option("--world", args->world, "built-in world (see `gmmx worlds`) or a mesh file (.obj/.ply)")
+          ->capture_default_str();
+      sub.add_option("--mode", args->mode, "mcg (GMM map, the paper's method) or og (occupancy-grid baseline)")
+          ->check(CLI::IsMember({"mcg", "og"}))
+          ->capture_default_str();
+      sub.add_option("--duration", args->duration_s, "simulated seconds")->check(CLI::PositiveNumber)->capture_default_str();
+      sub.add_option("--seed", args->seed, "seed of the LiDAR noise, EM initialisation and resampling")->capture_default_str();
+      sub.add_option("--start", args->start, "index of one of the world's declared start poses")
+          ->check(CLI::NonNegativeNumber)
+          ->capture_default_str();
+      sub.add_option("--start-pose", args->start_pose, "x,y,z,yaw_deg: any start pose (overrides --start)");
+      sub.add_option("--out", args->out, "output directory")->capture_default_str();
+      sub.add_flag("--realtime", args->realtime, "follow the wall clock, mapping and planning concurrently");
+      sub.add_flag("!--no-plots", args->plots, "do not run tools/scripts/plot_run.py at the end");
+      sub.add_option("--cloud-points", args->cloud_points, "points of the resampled map cloud (map_cloud.ply; 0: none)")
+          ->capture_default_str();
+      sub.add_option("--non-keyframes", args->non_keyframes, "MCG: how scans that are not keyframes reach the local grid")
+          ->check(CLI::IsMember({"raw", "fit", "skip"}))
+          ->capture_default_str();
+      sub.add_option("--frontier", args->frontier, "frontier distance metric: euclidean or geodesic (default: the planner's)")
+          ->check(CLI::IsMember({"euclidean", "geodesic"}));
+      return [args, &globals] {
+        rt::Runtime runtime(globals.runtime_options());
+        const sim::World world = sim::load_world(args->world, args->seed);
+        sim::StartPose start;
+        if (!args->start_pose.empty()) {
+          const auto v = parse_numbers(args->start_pose, 4, "--start-pose");
+          start.name = "custom";
+          start.position_m = {v[0], v[1], v[2]};
+          start.yaw_rad = v[3] * M_PI / 180.0;
+        } else {
+          if (world.starts.empty())
+            throw std::invalid_argument("world " + world.name + " declares no start pose: give --start-pose x,y,z,yaw_deg");
+          if (args->start >= static_cast<int>(world.starts.size()))
+            throw std::invalid_argument("--start " + std::to_string(args->start) + ": world " + world.name + " has " +
+                                        std::to_string(world.starts.size()) + " start poses");
+          start = world.starts[static_cast<std::size_t>(args->start)];
+        }
+        explore::ExplorerConfig config;
+        config.mode = explore::parse_mode(args->mode);
+        config.duration_s = args->duration_s;
+        config.seed = args->seed;
+        config.non_keyframes = args->non_keyframes == "fit"    ? explore::NonKeyframeInsert::Fit
+                               : args->non_keyframes == "skip" ? explore::NonKeyframeInsert::Skip
+                                                               : explore::NonKeyframeInsert::Raw;
+        if (args->frontier == "euclidean") config.planner.frontier_metric = planner::FrontierMetric::Euclidean;
+        if (args->frontier == "geodesic") config.planner.frontier_metric = planner::FrontierMetric::Geodesic;
+
+        explore::Explorer explorer(runtime, world, start, config);
+        RunRecorder recorder(args->out);
+        const bool tty = isatty(fileno(stderr)) != 0;
+        const bool quiet = globals.quiet;
+        int last_decile = -1;
+        auto progress = [&](const explore::Progress& p) {
+          if (quiet) return;
+          const double frac = std::min(1.0, p.t / p.duration_s);
+          if (tty) {
+            const int width = 30;
+            const int filled = static_cast<int>(frac * width);
+            std::fprintf(stderr, "\r[%.*s%*s] %6.0f/%.0f s  explored %7.1f m3  H %.4g nats  sent %s   ", filled,
+                         "##############################", width - filled, "", p.t, p.duration_s, p.explored_m3,
+                         p.entropy_nats, human_bytes(static_cast<double>(p.bytes_sent)).c_str());
+          } else if (static_cast<int>(frac * 10) > last_decile) {
+            last_decile = static_cast<int>(frac * 10);
+            std::fprintf(stderr, "%3d%%  t=%.0f s  explored %.1f m3  H %.4g nats  sent %s\n", last_decile * 10, p.t,
+                         p.explored_m3, p.entropy_nats, human_bytes(static_cast<double>(p.bytes_sent)).c_str());
+          }
+        };
+        const RunSummary summary = args->realtime ? explorer.run_realtime(&recorder, progress) : explorer.run(&recorder, progress);
+        if (tty && !quiet) std::fprintf(stderr, "\n");
+        write_outputs(explorer, args->out, *args, runtime, quiet);
+        std::printf("%s exploration of %s from %s: %.0f s simulated in %.1f s wall (%s)\n", summary.mode.c_str(),
+                    world.name.c_str(), start.name.c_str(), summary.duration_s, summary.wall_s, summary.backend.c_str());
+        std::printf("  entropy %.6g -> %.6g nats, explored %.1f m3, travelled %.1f m\n", summary.entropy_start_nats,
+                    summary.entropy_end_nats, summary.explored_m3, summary.distance_travelled_m);
+        std::printf("  sent %s (%llu keyframes), raw scans would be %s\n",
+                    human_bytes(static_cast<double>(summary.bytes_sent)).c_str(),
+                    static_cast<unsigned long long>(summary.keyframes),
+                    human_bytes(static_cast<double>(summary.bytes_raw)).c_str());
+        std::printf("  collisions %d, minimum clearance %.2f m, plans %llu (%llu without a feasible action)%s\n",
+                    summary.collisions, summary.min_clearance_m, static_cast<unsigned long long>(summary.plans),
+                    static_cast<unsigned long long>(summary.plans_stopped), summary.stopped_early ? ", stopped early" : "");
+        std::printf("  outputs in %s\n", args->out.c_str());
+        print_profile(globals, runtime);
+        return summary.collisions == 0 ? 0 : 3;
+      };
+    }};
+
+const Command kProfile{"profile", "print the per-stage and per-kernel timing table of a finished run",
+                       [](CLI::App& sub, const Globals&) -> std::function<int()> {
+                         auto dir = std::make_shared<std::string>();
+                         sub.add_option("RUN_DIR", *dir, "output directory of gmmx explore")->required();
+                         return [dir] {
+                           const std::string path = *dir + "/summary.json";
+                           std::ifstream f(path);
+                           if (!f) throw std::runtime_error("cannot read " + path);
+                           nlohmann::json j;
+                           try {
+                             f >> j;
+                           } catch (const std::exception& e) {
+                             throw std::runtime_error(path + ": " + e.what());
+                           }
+                           double total = 0.0;
+                           std::printf("%-22s %8s %11s %11s %12s %7s\n", "stage", "calls", "mean ms", "p95 ms",
+                                       "total ms", "share");
+                           for (const auto& row : j.at("stage_profile")) total += row.at("total_s").get<double>();
+                           for (const auto& row : j.at("stage_profile"))
+                             std::printf("%-22s %8llu %11.3f %11.3f %12.3f %6.1f%%\n",
+                                         row.at("name").get<std::string>().c_str(),
+                                         static_cast<unsigned long long>(row.at("calls").get<std::uint64_t>()),
+                                         1e3 * row.at("mean_s").get<double>(), 1e3 * row.at("p95_s").get<double>(),
+                                         1e3 * row.at("total_s").get<double>(),
+                                         total > 0 ? 100.0 * row.at("total_s").get<double>() / total : 0.0);
+                           return 0;
+                         };
+                       }};
+
+}  // namespace
+}  // namespace gmmx::cli
