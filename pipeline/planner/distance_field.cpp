@@ -150,8 +150,7 @@ float DistanceField::at_world(const Eigen::Vector3f& p) const {
 
 namespace {
 
-DistanceField euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget) {
-  DistanceField field;
+void euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget, DistanceField& field) {
   field.spec = spec;
   field.distance_m.resize(spec.cell_count());
   squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget);
@@ -164,15 +163,21 @@ DistanceField euclidean_field(const GridSpec& spec, const std::uint8_t* sites, c
       for (std::size_t i = r.begin(); i < r.end(); ++i) d[i] = std::sqrt(d[i]) * res;
     });
   });
+}
+
+DistanceField euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget) {
+  DistanceField field;
+  euclidean_field(spec, sites, budget, field);
   return field;
 }
 
 }  // namespace
 
-DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget) {
+void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, DistanceField& out,
+                       std::vector<std::uint8_t>& sites) {
   check_grid(grid);
   const std::size_t n = grid.spec.cell_count();
-  std::vector<std::uint8_t> sites(n);
+  sites.resize(n);
   const float thr = grid.occupied_threshold_log_odds;
   const float* lo = grid.log_odds;
   const std::uint8_t* obs = grid.observed;
@@ -184,14 +189,27 @@ DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& bu
         s[i] = static_cast<std::uint8_t>(obs[i] == 0 || lo[i] > thr);  // unknown or occupied
     });
   });
-  return euclidean_field(grid.spec, sites.data(), budget);
+  euclidean_field(grid.spec, sites.data(), budget, out);
+}
+
+DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget) {
+  DistanceField out;
+  std::vector<std::uint8_t> sites;
+  obstacle_distance(grid, budget, out, sites);
+  return out;
 }
 
 std::vector<std::uint8_t> frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudget& budget) {
+  std::vector<std::uint8_t> mask;
+  frontier_mask(grid, bounds, budget, mask);
+  return mask;
+}
+
+void frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudget& budget, std::vector<std::uint8_t>& mask) {
   check_grid(grid);
   const GridSpec& spec = grid.spec;
   const int nx = spec.dims.x(), ny = spec.dims.y(), nz = spec.dims.z();
-  std::vector<std::uint8_t> mask(spec.cell_count(), 0);
+  mask.resize(spec.cell_count());
   const float thr = grid.occupied_threshold_log_odds;
   budget.run([&] {
     tbb::parallel_for(tbb::blocked_range<int>(0, nz, 1), [&](const tbb::blocked_range<int>& r) {
@@ -199,6 +217,7 @@ std::vector<std::uint8_t> frontier_mask(const GridView& grid, const Box& bounds,
         for (int y = 0; y < ny; ++y)
           for (int x = 0; x < nx; ++x) {
             const std::size_t i = spec.linear(x, y, z);
+            mask[i] = 0;
             if (grid.observed[i] == 0 || grid.log_odds[i] > thr) continue;  // not known free
             auto unknown = [&](int ax, int ay, int az) {
               return spec.in_bounds(ax, ay, az) && grid.observed[spec.linear(ax, ay, az)] == 0;
@@ -211,7 +230,6 @@ std::vector<std::uint8_t> frontier_mask(const GridView& grid, const Box& bounds,
           }
     });
   });
-  return mask;
 }
 
 namespace {

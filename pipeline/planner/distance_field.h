@@ -44,11 +44,16 @@ struct DistanceField {
 
 /// Euclidean distance (m) to the nearest cell that is occupied or unknown (the safety field).
 DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget);
+/// The same into `out`, reusing its storage and `sites_scratch` (no page faults on repeated calls).
+void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, DistanceField& out,
+                       std::vector<std::uint8_t>& sites_scratch);
 
 /// Frontier cells: known free, with at least one unknown 6-neighbour inside the grid, and the cell
 /// centre inside `bounds`. Neighbours outside the grid do not count as unknown (the local grid's edge
 /// is not a frontier: the robot recentres the grid as it moves). Returns a cell_count() mask.
 std::vector<std::uint8_t> frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudget& budget);
+/// The same into `mask` (resized to cell_count()).
+void frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudget& budget, std::vector<std::uint8_t>& mask);
 
 enum class FrontierMetric {
   Euclidean,  ///< straight-line distance to the nearest frontier cell (the paper's [14]); can pull through walls

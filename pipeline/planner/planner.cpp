@@ -85,11 +85,11 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   PlanResult result;
   {
     rt::ScopedTimer t(profiler, "planner.obstacle_edt");
-    obstacles_ = obstacle_distance(grid, budget);
+    obstacle_distance(grid, budget, obstacles_, obstacle_sites_);
   }
   {
     rt::ScopedTimer t(profiler, "planner.frontiers");
-    frontiers_ = frontier_mask(grid, bounds, budget);
+    frontier_mask(grid, bounds, budget, frontiers_);
   }
   result.frontier_cells = static_cast<std::size_t>(std::count(frontiers_.begin(), frontiers_.end(), std::uint8_t{1}));
   {

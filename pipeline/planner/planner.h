@@ -100,6 +100,7 @@ class Planner {
   PlannerConfig config_;
   std::vector<float> beams_;
   DistanceField obstacles_;
+  std::vector<std::uint8_t> obstacle_sites_;
   std::vector<std::uint8_t> frontiers_;
 };
 
