@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <memory>
 #include <vector>
 
 #include <tbb/blocked_range.h>
@@ -15,16 +16,19 @@ namespace gmmx::fallback {
 namespace {
 
 /// Points per SIMD block: the float partial sums span at most this many points before they are
-/// added to the chunk's double accumulators.
-constexpr std::uint32_t kBlock = 64;
+/// added to the chunk's double accumulators (each of the 16 lanes sums 16 of them, so float keeps
+/// ~7 digits; larger blocks amortise the horizontal reductions of the 10 sums per component).
+constexpr std::uint32_t kBlock = 256;
 
 /// exp(x) for x <= 0 (the max-shifted log-probabilities), written so the compiler vectorises it
 /// (libm's expf does not vectorise without -ffast-math). Cephes expf: Cody-Waite reduction by ln 2,
 /// degree-6 polynomial; within 2 ulp on [-87.3, 0], and 2^-126-ish (not 0) below -87.3, which the
 /// normalisation by the sum of at least 1 turns into a responsibility below 1e-37.
 inline float exp_nonpositive(float x) {
-  x = x < -87.3f ? -87.3f : x;
-  const float fx = std::floor(x * 1.44269504088896341f + 0.5f);
+  x = std::max(x, -87.3f);
+  // n = round(x / ln 2) by the 1.5 * 2^23 trick (std::floor does not vectorise under
+  // -ftrapping-math); |x / ln 2| <= 126, so the rounding is exact.
+  const float fx = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;
   float r = x - fx * 0.693359375f;
   r = r + fx * 2.12194440e-4f;
   float p = 1.9875691500e-4f;
@@ -78,8 +82,9 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
                    double* stats, double* log_likelihood) {
   const std::uint32_t M = w.component_count;
   const float* c = a.constants + static_cast<std::size_t>(w.component_offset) * GMMX_EM_CONST_STRIDE;
-  std::vector<float> lp_storage(static_cast<std::size_t>(M) * kBlock);
-  float* lp = lp_storage.data();
+  // Uninitialised: every entry read is written first in the same block.
+  const std::unique_ptr<float[]> lp_storage(new float[static_cast<std::size_t>(M) * kBlock]);
+  float* lp = lp_storage.get();
   alignas(64) float lx[kBlock];
   alignas(64) float ly[kBlock];
   alignas(64) float lz[kBlock];
@@ -101,26 +106,23 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
       ly[p] = py[p] - cy;
       lz[p] = pz[p] - cz;
     }
-    // Eq. (1) numerators in log form.
+    // Eq. (1) numerators in log form, and their maximum over components (the shift).
+#pragma omp simd aligned(mx, sum : 64)
+    for (std::uint32_t p = 0; p < nb; ++p) {
+      mx[p] = GMMX_EM_LOG_PROB_FLOOR;
+      sum[p] = 0.0f;
+    }
     for (std::uint32_t m = 0; m < M; ++m) {
       const float* k = c + static_cast<std::size_t>(m) * GMMX_EM_CONST_STRIDE;
       const float k0 = k[0], k1 = k[1], k2 = k[2], k3 = k[3], k4 = k[4], k5 = k[5], k6 = k[6], k7 = k[7],
                   k8 = k[8], k9 = k[9];
       float* row = lp + static_cast<std::size_t>(m) * kBlock;
-#pragma omp simd aligned(lx, ly, lz : 64)
-      for (std::uint32_t p = 0; p < nb; ++p)
-        row[p] = gmmx_em_log_prob(k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, lx[p], ly[p], lz[p]);
-    }
-    // Max shift.
-#pragma omp simd aligned(mx, sum : 64)
-    for (std::uint32_t p = 0; p < nb; ++p) {
-      mx[p] = lp[p];
-      sum[p] = 0.0f;
-    }
-    for (std::uint32_t m = 1; m < M; ++m) {
-      const float* row = lp + static_cast<std::size_t>(m) * kBlock;
-#pragma omp simd aligned(mx : 64)
-      for (std::uint32_t p = 0; p < nb; ++p) mx[p] = std::max(mx[p], row[p]);
+#pragma omp simd aligned(lx, ly, lz, mx : 64)
+      for (std::uint32_t p = 0; p < nb; ++p) {
+        const float v = gmmx_em_log_prob(k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, lx[p], ly[p], lz[p]);
+        row[p] = v;
+        mx[p] = std::max(mx[p], v);
+      }
     }
     for (std::uint32_t m = 0; m < M; ++m) {
       float* row = lp + static_cast<std::size_t>(m) * kBlock;

@@ -1,7 +1,7 @@
 #pragma once
 // CPU body of the windowed EM kernel (runtime/em_step.h states the contract). SIMD across points
 // (AVX-512/AVX2 through #pragma omp simd, with vectorisable exp/log), components in an inner loop;
-// TBB across fixed point chunks of every active window; float partials per 64-point block, double
+// TBB across fixed point chunks of every active window; float partials per 256-point block, double
 // per chunk, chunks reduced in order: the result does not depend on the thread count.
 #include <cstddef>
 #include <cstdint>

@@ -13,7 +13,7 @@
 //   - statistics: GMMX_EM_STAT_STRIDE doubles per component (sum r, sum r d, sum r d d^T with
 //     d = x_local - mean), and the per-window sum of log p(x) over its points.
 //
-// Accuracy: responsibilities in float32; partial sums in float32 over blocks of at most 64 points,
+// Accuracy: responsibilities in float32; partial sums in float32 over blocks of at most 256 points,
 // reduced in double in a fixed order, so results do not depend on the thread count or work-group
 // scheduling (deterministic on each backend).
 

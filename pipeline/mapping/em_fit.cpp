@@ -71,56 +71,73 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     throw std::invalid_argument("initialise_kmeanspp: " + std::to_string(components) + " components for " +
                                 std::to_string(n) + " points");
   const std::size_t K = static_cast<std::size_t>(components);
-  const Eigen::Matrix3Xd x = points.cast<double>();
+  // SoA float copies: the distance loops below auto-vectorise over points (the caller passes
+  // window-local coordinates, so float keeps the precision of the data).
+  std::vector<float> px(n), py(n), pz(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    px[i] = points(0, static_cast<Eigen::Index>(i));
+    py[i] = points(1, static_cast<Eigen::Index>(i));
+    pz[i] = points(2, static_cast<Eigen::Index>(i));
+  }
   std::uint64_t draw = 0;
 
   // k-means++ seeding: first centre uniform, then each next with probability proportional to D^2.
-  std::vector<Eigen::Vector3d> centres;
+  std::vector<Eigen::Vector3f> centres;
   centres.reserve(K);
-  centres.push_back(x.col(static_cast<Eigen::Index>(uniform_index(philox_uniform(config.seed, stream, draw++), n))));
-  std::vector<double> d2(n);
-  for (std::size_t i = 0; i < n; ++i) d2[i] = (x.col(static_cast<Eigen::Index>(i)) - centres[0]).squaredNorm();
+  auto add_centre = [&](std::size_t i) { centres.emplace_back(px[i], py[i], pz[i]); };
+  add_centre(uniform_index(philox_uniform(config.seed, stream, draw++), n));
+  std::vector<float> d2(n, std::numeric_limits<float>::max());
+  auto update_d2 = [&] {
+    const float cx = centres.back().x(), cy = centres.back().y(), cz = centres.back().z();
+    float* d = d2.data();
+    for (std::size_t i = 0; i < n; ++i) {
+      const float dx = px[i] - cx, dy = py[i] - cy, dz = pz[i] - cz;
+      d[i] = std::min(d[i], dx * dx + dy * dy + dz * dz);
+    }
+  };
+  update_d2();
   while (centres.size() < K) {
     double total = 0.0;
-    for (double v : d2) total += v;
+    for (float v : d2) total += static_cast<double>(v);
     const double u = philox_uniform(config.seed, stream, draw++);
-    std::size_t pick = 0;
+    std::size_t pick = n - 1;
     if (!(total > 0.0)) {
       pick = uniform_index(u, n);  // all remaining points coincide with a centre
     } else {
       const double target = u * total;
       double acc = 0.0;
-      pick = n - 1;
       for (std::size_t i = 0; i < n; ++i) {
-        acc += d2[i];
-        if (acc > target && d2[i] > 0.0) {
+        acc += static_cast<double>(d2[i]);
+        if (acc > target && d2[i] > 0.0f) {
           pick = i;
           break;
         }
       }
     }
-    centres.push_back(x.col(static_cast<Eigen::Index>(pick)));
-    for (std::size_t i = 0; i < n; ++i)
-      d2[i] = std::min(d2[i], (x.col(static_cast<Eigen::Index>(i)) - centres.back()).squaredNorm());
+    add_centre(pick);
+    update_d2();
   }
 
   // Lloyd iterations on the hard assignment (ties go to the lower index: deterministic).
-  std::vector<std::uint32_t> label(n, 0);
+  std::vector<std::uint32_t> label(n, 0), prev(n, 0);
+  std::vector<float> best(n);
   auto assign = [&] {
-    bool changed = false;
-    for (std::size_t i = 0; i < n; ++i) {
-      double best = std::numeric_limits<double>::infinity();
-      std::uint32_t arg = 0;
-      for (std::size_t k = 0; k < K; ++k) {
-        const double d = (x.col(static_cast<Eigen::Index>(i)) - centres[k]).squaredNorm();
-        if (d < best) {
-          best = d;
-          arg = static_cast<std::uint32_t>(k);
-        }
+    std::fill(best.begin(), best.end(), std::numeric_limits<float>::max());
+    float* b = best.data();
+    std::uint32_t* l = label.data();
+    for (std::size_t k = 0; k < K; ++k) {
+      const float cx = centres[k].x(), cy = centres[k].y(), cz = centres[k].z();
+      const auto kk = static_cast<std::uint32_t>(k);
+      for (std::size_t i = 0; i < n; ++i) {
+        const float dx = px[i] - cx, dy = py[i] - cy, dz = pz[i] - cz;
+        const float d = dx * dx + dy * dy + dz * dz;
+        const bool closer = d < b[i];
+        b[i] = closer ? d : b[i];
+        l[i] = closer ? kk : l[i];
       }
-      changed |= label[i] != arg;
-      label[i] = arg;
     }
+    const bool changed = label != prev;
+    prev = label;
     return changed;
   };
   assign();
@@ -128,26 +145,26 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     std::vector<Eigen::Vector3d> sum(K, Eigen::Vector3d::Zero());
     std::vector<std::size_t> count(K, 0);
     for (std::size_t i = 0; i < n; ++i) {
-      sum[label[i]] += x.col(static_cast<Eigen::Index>(i));
+      sum[label[i]] += Eigen::Vector3d(px[i], py[i], pz[i]);
       ++count[label[i]];
     }
     for (std::size_t k = 0; k < K; ++k)
-      if (count[k] > 0) centres[k] = sum[k] / static_cast<double>(count[k]);
+      if (count[k] > 0) centres[k] = (sum[k] / static_cast<double>(count[k])).cast<float>();
     if (!assign()) break;
   }
 
   // Parameters from the hard responsibilities, as scikit-learn's _estimate_gaussian_parameters.
   Eigen::Vector3d window_mean = Eigen::Vector3d::Zero();
-  for (std::size_t i = 0; i < n; ++i) window_mean += x.col(static_cast<Eigen::Index>(i));
+  for (std::size_t i = 0; i < n; ++i) window_mean += Eigen::Vector3d(px[i], py[i], pz[i]);
   window_mean /= static_cast<double>(n);
   Eigen::Matrix3d window_cov = Eigen::Matrix3d::Zero();
   for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d d = x.col(static_cast<Eigen::Index>(i)) - window_mean;
+    const Eigen::Vector3d d = Eigen::Vector3d(px[i], py[i], pz[i]) - window_mean;
     window_cov += d * d.transpose();
   }
   window_cov /= static_cast<double>(n);
   window_cov.diagonal().array() += config.reg_covar;
-  make_spd(window_cov, config.reg_covar);
+  make_spd(window_cov, std::max(config.reg_covar, 1e-12));
 
   WindowGmm g;
   g.weights.assign(K, 0.0);
@@ -156,11 +173,12 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
   std::vector<double> nk(K, kNkEpsilon);
   for (std::size_t i = 0; i < n; ++i) {
     nk[label[i]] += 1.0;
-    g.means[label[i]] += x.col(static_cast<Eigen::Index>(i));
+    g.means[label[i]] += Eigen::Vector3d(px[i], py[i], pz[i]);
   }
-  for (std::size_t k = 0; k < K; ++k) g.means[k] = nk[k] >= 1.0 ? (g.means[k] / nk[k]).eval() : centres[k];
+  for (std::size_t k = 0; k < K; ++k)
+    g.means[k] = nk[k] >= 1.0 ? (g.means[k] / nk[k]).eval() : centres[k].cast<double>();
   for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d d = x.col(static_cast<Eigen::Index>(i)) - g.means[label[i]];
+    const Eigen::Vector3d d = Eigen::Vector3d(px[i], py[i], pz[i]) - g.means[label[i]];
     g.covariances[label[i]] += d * d.transpose();
   }
   double nk_sum = 0.0;
@@ -172,10 +190,44 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     } else {
       g.covariances[k] = window_cov;
     }
-    make_spd(g.covariances[k], config.reg_covar);
+    make_spd(g.covariances[k], std::max(config.reg_covar, 1e-12));
     g.weights[k] = nk[k] / nk_sum;
   }
   return g;
+}
+
+void em_constants(WindowGmm& g, double floor, float* out) {
+  const double log_2pi_15 = 1.5 * std::log(2.0 * std::numbers::pi);
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    Eigen::Matrix3d& cov = g.covariances[k];
+    Eigen::LLT<Eigen::Matrix3d> llt(cov);
+    if (llt.info() != Eigen::Success) {
+      make_spd(cov, floor);
+      llt.compute(cov);
+    }
+    const Eigen::Matrix3d L = llt.matrixL();
+    // A = L^-1 (lower triangular, closed form); U = A^T.
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+    A(0, 0) = 1.0 / L(0, 0);
+    A(1, 1) = 1.0 / L(1, 1);
+    A(2, 2) = 1.0 / L(2, 2);
+    A(1, 0) = -L(1, 0) * A(0, 0) / L(1, 1);
+    A(2, 1) = -L(2, 1) * A(1, 1) / L(2, 2);
+    A(2, 0) = -(L(2, 0) * A(0, 0) + L(2, 1) * A(1, 0)) / L(2, 2);
+    const double log_det_u = -(std::log(L(0, 0)) + std::log(L(1, 1)) + std::log(L(2, 2)));
+    float* c = out + k * GMMX_EM_CONST_STRIDE;
+    const Eigen::Vector3f mf = g.means[k].cast<float>();
+    c[0] = mf.x();
+    c[1] = mf.y();
+    c[2] = mf.z();
+    c[3] = static_cast<float>(A(0, 0));
+    c[4] = static_cast<float>(A(1, 0));
+    c[5] = static_cast<float>(A(2, 0));
+    c[6] = static_cast<float>(A(1, 1));
+    c[7] = static_cast<float>(A(2, 1));
+    c[8] = static_cast<float>(A(2, 2));
+    c[9] = static_cast<float>(std::log(g.weights[k]) + log_det_u - log_2pi_15);
+  }
 }
 
 std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& windows, int components,
@@ -267,45 +319,17 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
   // The float means the kernel used: the M-step updates about them (kernels/em_step.h).
   std::vector<Eigen::Vector3d> mean_f(comp_offset);
   rt::EmStatistics stats;
-  const double log_2pi_15 = 1.5 * std::log(2.0 * std::numbers::pi);
   rt::ScopedTimer em_timer(&runtime.profiler(), "fit.em");
   for (int it = 1; it <= config.max_iter && !active.empty(); ++it) {
     // Per-component constants on the host, in double (Cholesky of Sigma; U = L^-T).
     for (const std::uint32_t w : active) {
       const auto& bw = batch.windows[w];
-      WindowGmm& g = params[w];
-      for (std::uint32_t k = 0; k < bw.component_count; ++k) {
-        Eigen::Matrix3d cov = g.covariances[k];
-        Eigen::LLT<Eigen::Matrix3d> llt(cov);
-        if (llt.info() != Eigen::Success) {
-          make_spd(cov, std::max(config.reg_covar, 1e-12));
-          g.covariances[k] = cov;
-          llt.compute(cov);
-        }
-        const Eigen::Matrix3d L = llt.matrixL();
-        // A = L^-1 (lower triangular, closed form).
-        Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-        A(0, 0) = 1.0 / L(0, 0);
-        A(1, 1) = 1.0 / L(1, 1);
-        A(2, 2) = 1.0 / L(2, 2);
-        A(1, 0) = -L(1, 0) * A(0, 0) / L(1, 1);
-        A(2, 1) = -L(2, 1) * A(1, 1) / L(2, 2);
-        A(2, 0) = -(L(2, 0) * A(0, 0) + L(2, 1) * A(1, 0)) / L(2, 2);
-        const double log_det_u = -(std::log(L(0, 0)) + std::log(L(1, 1)) + std::log(L(2, 2)));
-        float* c = constants.data() + std::size_t{bw.component_offset + k} * GMMX_EM_CONST_STRIDE;
-        const Eigen::Vector3f mf = g.means[k].cast<float>();
-        c[0] = mf.x();
-        c[1] = mf.y();
-        c[2] = mf.z();
-        c[3] = static_cast<float>(A(0, 0));
-        c[4] = static_cast<float>(A(1, 0));
-        c[5] = static_cast<float>(A(2, 0));
-        c[6] = static_cast<float>(A(1, 1));
-        c[7] = static_cast<float>(A(2, 1));
-        c[8] = static_cast<float>(A(2, 2));
-        c[9] = static_cast<float>(std::log(g.weights[k]) + log_det_u - log_2pi_15);
-        mean_f[bw.component_offset + k] = mf.cast<double>();
-      }
+      float* c = constants.data() + std::size_t{bw.component_offset} * GMMX_EM_CONST_STRIDE;
+      em_constants(params[w], std::max(config.reg_covar, 1e-12), c);
+      for (std::uint32_t k = 0; k < bw.component_count; ++k)
+        mean_f[bw.component_offset + k] =
+            Eigen::Vector3f(c[k * GMMX_EM_CONST_STRIDE], c[k * GMMX_EM_CONST_STRIDE + 1], c[k * GMMX_EM_CONST_STRIDE + 2])
+                .cast<double>();
     }
     // E-step and sufficient statistics of all running windows: one launch.
     rt::em_step(runtime, batch, constants, active, stats);

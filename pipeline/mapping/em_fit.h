@@ -56,6 +56,12 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
 /// covariance indefinite). Returns true if it had to change the eigenvalues.
 bool make_spd(Eigen::Matrix3d& c, double floor);
 
+/// The kernel constants of one mixture (kernels/em_step.h layout, GMMX_EM_CONST_STRIDE floats per
+/// component, written to out): float mean, U = L^-T from the double Cholesky Sigma = L L^T, and
+/// log(pi) + log det U - 1.5 log(2 pi). Covariances that fail the Cholesky are first clamped by
+/// make_spd(floor) in place.
+void em_constants(WindowGmm& g, double floor, float* out);
+
 /// Fits every window. init, if given, holds one WindowGmm per window (same frame as points) and
 /// replaces the k-means++ initialisation. Windows with no points give an empty WindowGmm.
 /// If fixed_iterations, every window runs exactly max_iter iterations (no tolerance test).
