@@ -194,14 +194,14 @@ void BM_Csqmi(benchmark::State& state, bool opencl) {
   state.SetLabel(runtime->describe());
 }
 
-BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_DistanceTransform, threads2, 2)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DistanceTransform, threads2, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DistanceTransform_Scipy)->UseManualTime()->Iterations(20)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Csqmi, cpu, false)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_Csqmi, opencl, true)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Csqmi, cpu, false)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Csqmi, opencl, true)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -119,7 +119,7 @@ GMMX_FN float gmmx_csqmi_finish(GMMX_PRIVATE gmmx_csqmi_acc* a, int band, float 
  * or beyond the saturation limits (the map's clamps: such a cell cannot become more certain, so
  * observing it yields no realisable information) count as certainly free (0) or occupied (1). */
 GMMX_FN float gmmx_csqmi_occupancy(float log_odds, gmmx_csqmi_u8 observed, float certain_free_lo, float certain_occ_lo) {
-  if (!observed) return 0.5f;
+  if (!observed || log_odds != log_odds) return 0.5f; /* unknown, or a NaN log-odds: the prior */
   if (log_odds <= certain_free_lo) return 0.0f;
   if (log_odds >= certain_occ_lo) return 1.0f;
   return 1.0f / (1.0f + exp(-log_odds));

@@ -198,6 +198,22 @@ TEST(Planner, StopsWhenNothingIsFeasible) {
   EXPECT_TRUE(planner.plan(free_grid.view(), free_grid.box(), State::hover({50, 0, 0}, 0)).stopped);
 }
 
+TEST(Planner, NanLogOddsCountAsObstacles) {
+  // A NaN cell in the corridor must not be treated as free space by the safety check.
+  auto runtime = cpu_runtime();
+  Planner planner(runtime);
+  TestGrid g = corridor(1.0f);
+  const State start = State::hover({0.0, 0.0, 0.0}, 0.0);
+  const PlanResult before = planner.plan(g.view(), g.box(), start);
+  ASSERT_FALSE(before.stopped);
+  const Eigen::Vector3d end = before.trajectory.at(before.trajectory.duration_s()).position;
+  const Eigen::Vector3i c = g.spec.cell_of(end.cast<float>());
+  g.log_odds[g.spec.linear(c.x(), c.y(), c.z())] = NAN;
+  const PlanResult after = planner.plan(g.view(), g.box(), start);
+  EXPECT_FALSE(after.scores[static_cast<std::size_t>(before.chosen)].feasible);
+  for (const auto& s : after.scores) EXPECT_TRUE(std::isfinite(s.objective));
+}
+
 TEST(Planner, RejectsBadInput) {
   auto runtime = cpu_runtime();
   PlannerConfig cfg;

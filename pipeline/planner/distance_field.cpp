@@ -186,7 +186,7 @@ void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, Dis
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1 << 14), [&](const tbb::blocked_range<std::size_t>& r) {
 #pragma GCC ivdep
       for (std::size_t i = r.begin(); i < r.end(); ++i)
-        s[i] = static_cast<std::uint8_t>(obs[i] == 0 || lo[i] > thr);  // unknown or occupied
+        s[i] = static_cast<std::uint8_t>(obs[i] == 0 || !(lo[i] <= thr));  // unknown or occupied (NaN: occupied)
     });
   });
   euclidean_field(grid.spec, sites.data(), budget, out);
@@ -218,7 +218,7 @@ void frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudg
           for (int x = 0; x < nx; ++x) {
             const std::size_t i = spec.linear(x, y, z);
             mask[i] = 0;
-            if (grid.observed[i] == 0 || grid.log_odds[i] > thr) continue;  // not known free
+            if (grid.observed[i] == 0 || !(grid.log_odds[i] <= thr)) continue;  // not known free (NaN: not free)
             auto unknown = [&](int ax, int ay, int az) {
               return spec.in_bounds(ax, ay, az) && grid.observed[spec.linear(ax, ay, az)] == 0;
             };
@@ -242,7 +242,7 @@ DistanceField dijkstra(const GridView& grid, const std::vector<std::uint8_t>& si
   if (sites.size() != n) throw std::invalid_argument("geodesic_distance: site mask size differs from the grid");
   const int nx = spec.dims.x(), ny = spec.dims.y(), nz = spec.dims.z();
   const float thr = grid.occupied_threshold_log_odds;
-  auto free_cell = [&](std::size_t i) { return grid.observed[i] != 0 && !(grid.log_odds[i] > thr); };
+  auto free_cell = [&](std::size_t i) { return grid.observed[i] != 0 && grid.log_odds[i] <= thr; };
   DistanceField field;
   field.spec = spec;
   field.distance_m.assign(n, kInfiniteDistance);
