@@ -77,11 +77,13 @@ void brute_force(const GmmMap& map, std::span<const Box> boxes, std::set<std::tu
 
 class GmmMapSubmap : public ::testing::TestWithParam<test::BackendCase> {};
 
-TEST_P(GmmMapSubmap, EqualsBruteForceAsKeyframesArrive) {
-  rt::Runtime runtime(GetParam().options);
+void check_against_brute_force(const test::BackendCase& backend, SubmapCandidates method) {
+  rt::Runtime runtime(backend.options);
   std::mt19937 rng(2024);
   std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  GmmMap map;
+  GmmMapConfig cfg;
+  cfg.candidates = method;
+  GmmMap map(cfg);
   std::size_t total_hits = 0;
   for (std::uint64_t id = 0; id < 60; ++id) {
     map.add(random_keyframe(rng, id, 25.0f, map.config().r_max_m));
@@ -135,6 +137,11 @@ TEST_P(GmmMapSubmap, EqualsBruteForceAsKeyframesArrive) {
     }
   }
   EXPECT_GT(total_hits, 10000u);  // the queries select real work
+}
+
+TEST_P(GmmMapSubmap, KdTreeEqualsBruteForceAsKeyframesArrive) { check_against_brute_force(GetParam(), SubmapCandidates::KdTree); }
+TEST_P(GmmMapSubmap, KeyframeOriginsEqualsBruteForceAsKeyframesArrive) {
+  check_against_brute_force(GetParam(), SubmapCandidates::KeyframeOrigins);
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, GmmMapSubmap, ::testing::ValuesIn(test::backend_cases()), test::backend_case_name);

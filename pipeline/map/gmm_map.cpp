@@ -85,6 +85,13 @@ std::size_t GmmMap::add(Keyframe keyframe) {
       index_->cloud.xyz.insert(index_->cloud.xyz.end(), g.components[m].mean, g.components[m].mean + 3);
     }
   }
+  double reach = 0.0;
+  const Eigen::Vector3d o = keyframe.T_W_S.translation();
+  for (const Gmm* g : {&keyframe.occupied, &keyframe.free})
+    for (const auto& c : g->components) reach = std::max(reach, (c.mean_vec().cast<double>() - o).norm());
+  first_component_.push_back(first);
+  // Rounded up by a part in 1e5 so the float origin/mean of the ray-box test never fall outside.
+  reach_m_.push_back(static_cast<float>(reach * (1.0 + 1e-5) + 1e-4));
   keyframes_.push_back(std::move(keyframe));
   if (added > 0) index_->tree.addPoints(first, static_cast<std::uint32_t>(refs_.size() - 1));
   return kf;
@@ -106,8 +113,41 @@ std::vector<std::uint32_t> GmmMap::radius_candidates(std::span<const Box> boxes)
     index_->tree.findNeighbors(set, c.data(), nanoflann::SearchParams());
     for (const auto& [i, d] : hits) out.push_back(i);
   }
+  // Ascending and unique. With one box the hits are already unique: a sort is enough; with several,
+  // a visited bitmap over all components (a linear pass of ~N / 8 bytes) avoids sorting duplicates.
+  if (boxes.size() > 1 && out.size() > refs_.size() / 16) {
+    std::vector<std::uint8_t> seen(refs_.size(), 0);
+    for (const auto i : out) seen[i] = 1;
+    out.clear();
+    for (std::uint32_t i = 0; i < seen.size(); ++i)
+      if (seen[i]) out.push_back(i);
+    return out;
+  }
   std::sort(out.begin(), out.end());
   out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+std::vector<std::uint32_t> GmmMap::keyframe_candidates(std::span<const Box> boxes) const {
+  std::vector<std::uint32_t> out;
+  const float m = config_.box_margin_m;
+  for (std::size_t k = 0; k < keyframes_.size(); ++k) {
+    const Eigen::Vector3f o = keyframes_[k].T_W_S.translation().cast<float>();
+    bool near = false;
+    for (const Box& b : boxes) {
+      if (b.empty()) continue;
+      if (!b.min.allFinite() || !b.max.allFinite()) throw std::invalid_argument("GmmMap::submap: non-finite box");
+      const Eigen::Vector3f lo = b.min.array() - m, hi = b.max.array() + m;
+      const Eigen::Vector3f d = (lo - o).cwiseMax(o - hi).cwiseMax(Eigen::Vector3f::Zero());
+      if (d.norm() <= reach_m_[k]) {
+        near = true;
+        break;
+      }
+    }
+    if (!near) continue;
+    const std::uint32_t end = k + 1 < keyframes_.size() ? first_component_[k + 1] : static_cast<std::uint32_t>(refs_.size());
+    for (std::uint32_t g = first_component_[k]; g < end; ++g) out.push_back(g);
+  }
   return out;
 }
 
@@ -122,7 +162,8 @@ Submap GmmMap::submap(rt::Runtime& runtime, std::span<const Box> boxes) const {
     throw std::invalid_argument("GmmMap::submap: at most " + std::to_string(rt::kMaxRayBoxes) + " boxes");
   Submap out;
   if (box_m.empty()) return out;
-  const auto cand = radius_candidates(boxes);
+  const auto cand =
+      config_.candidates == SubmapCandidates::KdTree ? radius_candidates(boxes) : keyframe_candidates(boxes);
   if (cand.empty()) return out;
 
   // Segments keyframe origin -> mean, grouped by keyframe (candidates ascend, and so do keyframes).

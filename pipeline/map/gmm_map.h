@@ -9,9 +9,11 @@
 //
 // submap(boxes): the components whose samples can fall in the boxes, grouped by keyframe with the
 // keyframe's sensor origin:
-//  1. a radius query on the KD-tree of means around each box centre, of radius
+//  1. candidates: either (SubmapCandidates::KdTree, the paper's) a radius query on the KD-tree of means around each box centre, of radius
 //     |box half-diagonal| + query_radius_factor * r_max_m (the paper's 2 r_max, taken from the box
-//     surface rather than its centre so a box of any size is covered);
+//     surface rather than its centre so a box of any size is covered), or (KeyframeOrigins, the
+//     default) every component of the keyframes whose origin lies within their farthest mean's
+//     distance of a box;
 //  2. the ray-box test (runtime/ray_box.h) of the segment from the keyframe's sensor origin to each
 //     candidate mean against the boxes grown by box_margin_m: a component is kept iff its segment
 //     meets a box. The ray tracing of a sample only changes cells on its segment to the origin,
@@ -38,6 +40,18 @@ namespace rt {
 class Runtime;
 }
 
+/// How submap() finds the candidate components that the ray-box test then decides.
+enum class SubmapCandidates {
+  /// The paper's: KD-tree radius query on the means, radius |box half-diagonal| + 2 r_max.
+  KdTree,
+  /// Keyframes whose sensor origin lies within its farthest component mean's distance of a box
+  /// (grown by box_margin_m): all their components. Exact (a segment origin -> mean that meets a
+  /// box has its origin within its length of the box), so the result equals the brute-force scan;
+  /// it costs one point-box distance per keyframe instead of a KD query returning every mean
+  /// within 2 r_max, which is faster on dense maps (bench/bench_map.cpp).
+  KeyframeOrigins,
+};
+
 struct GmmMapConfig {
   /// Half-lengths of the keyframe box around the sensor origin, m (paper Sec. IV-B: hx = hy = 2,
   /// hz = 1).
@@ -51,6 +65,10 @@ struct GmmMapConfig {
   /// default adds 0.2 m (one default grid cell, about one standard deviation of a surface
   /// component's spread across the surface).
   float box_margin_m = 0.2f;
+  /// Candidate search of submap(). Both give the same submap (the brute-force result, tested); the
+  /// keyframe-origin filter is the default because it measured 40x faster than the paper's KD-tree
+  /// query on a 1000-keyframe map (0.56 ms vs 24 ms, docs/map.md).
+  SubmapCandidates candidates = SubmapCandidates::KeyframeOrigins;
 
   /// Throws std::invalid_argument on negative/non-finite values.
   void validate() const;
@@ -106,6 +124,9 @@ class GmmMap {
   /// Step 1 of submap alone: global component indices (occupied and free of every keyframe in
   /// order) whose mean lies within the query radius of some box, ascending. For tests and tools.
   std::vector<std::uint32_t> radius_candidates(std::span<const Box> boxes) const;
+  /// The same for SubmapCandidates::KeyframeOrigins: every component of each keyframe whose origin
+  /// lies within its reach (farthest mean) of a box grown by box_margin_m, ascending.
+  std::vector<std::uint32_t> keyframe_candidates(std::span<const Box> boxes) const;
 
   /// Global component index g -> (keyframe index, free?, index in that GMM).
   struct ComponentRef {
@@ -120,6 +141,8 @@ class GmmMap {
   GmmMapConfig config_;
   std::vector<Keyframe> keyframes_;
   std::vector<ComponentRef> refs_;
+  std::vector<std::uint32_t> first_component_;  ///< per keyframe: its first global component index
+  std::vector<float> reach_m_;                  ///< per keyframe: largest |mean - origin|
   std::unique_ptr<Index> index_;
 };
 
