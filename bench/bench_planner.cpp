@@ -2,7 +2,8 @@
 // obstacle EDT, frontiers and their field, 65 primitives with stopping checks, CSQMI at every
 // feasible endpoint; per backend, 2 threads. Beside it: the distance transform alone against
 // scipy.ndimage.distance_transform_edt on the same mask (timed inside /usr/bin/python3, start-up
-// excluded), and the CSQMI kernel's beams per second per backend. Setup is excluded from timing.
+// excluded; its process CPU time is reported too), and the CSQMI kernel's beams per second per
+// backend. Setup is excluded from timing.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -81,10 +82,10 @@ const CaveGrid& cave() {
   return g;
 }
 
-std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state) {
+std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state, int threads = 2) {
   rt::RuntimeOptions o;
   o.backend = opencl ? rt::BackendChoice::OpenCL : rt::BackendChoice::Cpu;
-  o.threads = 2;
+  o.threads = threads;
   o.quiet = true;
   auto r = std::make_unique<rt::Runtime>(o);
   if (opencl && r->backend() != rt::BackendKind::OpenCL) {
@@ -94,8 +95,8 @@ std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state) 
   return r;
 }
 
-void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric) {
-  auto runtime = make_runtime(opencl, state);
+void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric, int threads) {
+  auto runtime = make_runtime(opencl, state, threads);
   if (!runtime) return;
   PlannerConfig cfg;
   cfg.frontier_metric = metric;
@@ -144,7 +145,8 @@ void BM_DistanceTransform_Scipy(benchmark::State& state) {
          "m = np.fromfile('" << dir << "/mask.bin', dtype=np.uint8).reshape(60, 100, 100) == 0\n"
          "nd.distance_transform_edt(m)\n"
          "for _ in range(int(sys.argv[1])):\n"
-         "    t = time.perf_counter(); nd.distance_transform_edt(m); print(time.perf_counter() - t)\n";
+         "    t = time.perf_counter(); c = time.process_time(); nd.distance_transform_edt(m)\n"
+         "    print(time.perf_counter() - t, time.process_time() - c)\n";
   }
   const int reps = 5;
   FILE* p = popen(("/usr/bin/python3 " + dir + "/edt.py " + std::to_string(reps * 4)).c_str(), "r");
@@ -153,14 +155,20 @@ void BM_DistanceTransform_Scipy(benchmark::State& state) {
     return;
   }
   std::vector<double> times;
-  double t = 0.0;
-  while (std::fscanf(p, "%lf", &t) == 1) times.push_back(t);
+  double t = 0.0, c = 0.0, cpu_total = 0.0;
+  while (std::fscanf(p, "%lf %lf", &t, &c) == 2) {
+    times.push_back(t);
+    cpu_total += c;
+  }
   if (pclose(p) != 0 || times.empty()) {
     state.SkipWithError("scipy is unavailable");
     return;
   }
   std::size_t k = 0;
   for (auto _ : state) state.SetIterationTime(times[k++ % times.size()]);
+  // Python's process CPU time per call: comparable with the single-thread case's CPU column when
+  // the machine is shared (wall times then include waiting for a core).
+  state.counters["scipy_cpu_ms"] = 1e3 * cpu_total / static_cast<double>(times.size());
   state.counters["voxels_per_s"] =
       benchmark::Counter(static_cast<double>(mask.size()), benchmark::Counter::kIsIterationInvariantRate);
 }
@@ -194,9 +202,12 @@ void BM_Csqmi(benchmark::State& state, bool opencl) {
   state.SetLabel(runtime->describe());
 }
 
-BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic)->UseRealTime()->Unit(benchmark::kMillisecond);
+// The 1-thread case's CPU column is the whole step's CPU cost (with 2 threads it only shows the
+// calling thread's share), the figure to use when the machine is shared.
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_1thread, false, FrontierMetric::Euclidean, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_DistanceTransform, threads2, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DistanceTransform_Scipy)->UseManualTime()->Iterations(20)->Unit(benchmark::kMillisecond);
