@@ -353,11 +353,12 @@ struct Explorer::State {
 
   bool step() {
     if (done) return false;
-    t = static_cast<double>(tick) * period_s();
-    if (t > cfg.duration_s + 1e-9) {
+    const double next_t = static_cast<double>(tick) * period_s();
+    if (next_t > cfg.duration_s + 1e-9) {
       done = true;
       return false;
     }
+    t = next_t;
     sense_and_map();
     if (t + 1e-9 >= next_plan_t) {
       plan();
@@ -465,9 +466,9 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
       if (!first && due > last_tick + 1) s.summary.frames_dropped += due - last_tick - 1;
       first = false;
       last_tick = due;
+      if (static_cast<double>(due) * period > s.cfg.duration_s + 1e-9) break;
       s.tick = due;
       s.t = static_cast<double>(due) * period;
-      if (s.t > s.cfg.duration_s + 1e-9) break;
 
       // Adopt a finished plan at its start time; drop one that finished too late.
       {
