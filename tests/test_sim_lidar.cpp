@@ -80,6 +80,10 @@ TEST(Lidar, RangeNoiseMatchesTheGaussianModel) {
     ASSERT_EQ(f.points.cols(), 28800);
     for (Eigen::Index i = 0; i < f.points.cols(); ++i) {
       const double e = double(f.points.col(i).norm()) - double(truth[static_cast<std::size_t>(i)]);
+      // The frame's noise is the documented per-ray draw (float rounding of r + e: ~1e-6 m).
+      if (i % 97 == 0) {
+        ASSERT_NEAR(e, double(l.noise(seq, static_cast<std::uint32_t>(i))), 5e-6) << i;
+      }
       sum += e;
       sum2 += e * e;
       within += std::abs(e) <= 0.05;

@@ -3,6 +3,7 @@
 #include <Random123/philox.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -49,19 +50,26 @@ Lidar::Lidar(const LidarConfig& config) : config_(config) {
       for (int a = a0; a < std::min(na, a0 + kTile); ++a) trace_order_.push_back(static_cast<std::uint32_t>(a * nb + b));
 }
 
+namespace {
+/// Two independent N(0, 1) draws for ray pair `pair` of frame `sequence`: Philox4x32-10 keyed by the
+/// seed, counter (pair, sequence, "LIDR"), Box-Muller (u1 in (0, 1], u2 in [0, 1)).
+std::array<float, 2> normal_pair(std::uint64_t seed, std::uint64_t sequence, std::uint32_t pair) {
+  r123::Philox4x32 g;
+  const r123::Philox4x32::ctr_type c = {{pair, static_cast<std::uint32_t>(sequence),
+                                         static_cast<std::uint32_t>(sequence >> 32), 0x4c494452u /* "LIDR" */}};
+  const r123::Philox4x32::key_type k = {{static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
+  const auto r = g(c, k);
+  const float u1 = static_cast<float>((static_cast<double>(r[0]) + 1.0) * (1.0 / 4294967296.0));
+  const float u2 = static_cast<float>(static_cast<double>(r[1]) * (1.0 / 4294967296.0));
+  const float rad = std::sqrt(-2.0f * std::log(u1));
+  const float th = 6.2831853f * u2;
+  return {rad * std::cos(th), rad * std::sin(th)};
+}
+}  // namespace
+
 float Lidar::noise(std::uint64_t sequence, std::uint32_t ray) const {
   if (config_.range_noise_std_m == 0.0f) return 0.0f;
-  r123::Philox4x32 g;
-  const r123::Philox4x32::ctr_type c = {{ray, static_cast<std::uint32_t>(sequence),
-                                         static_cast<std::uint32_t>(sequence >> 32), 0x4c494452u /* "LIDR" */}};
-  const r123::Philox4x32::key_type k = {{static_cast<std::uint32_t>(config_.seed),
-                                         static_cast<std::uint32_t>(config_.seed >> 32)}};
-  const auto r = g(c, k);
-  // Box-Muller in double: u1 in (0, 1], u2 in [0, 1).
-  const double u1 = (static_cast<double>(r[0]) + 1.0) * (1.0 / 4294967296.0);
-  const double u2 = static_cast<double>(r[1]) * (1.0 / 4294967296.0);
-  const double z = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
-  return static_cast<float>(z * static_cast<double>(config_.range_noise_std_m));
+  return normal_pair(config_.seed, sequence, ray / 2)[ray & 1u] * config_.range_noise_std_m;
 }
 
 void Lidar::true_ranges(const RayCaster& caster, const Pose& T_W_S, float* out, const rt::ThreadBudget* budget) const {
@@ -81,10 +89,23 @@ Frame Lidar::scan(const RayCaster& caster, const Pose& T_W_S, double t_s, std::u
   // ray's draw depends only on (seed, sequence, ray)).
   constexpr float kDiscard = -1.0f;
   auto add_noise = [&](std::size_t b, std::size_t e) {
+    // Rays 2j and 2j + 1 share one Philox draw (the two Box-Muller outputs), as noise() does.
+    std::uint32_t cached = ~0u;
+    std::array<float, 2> z{};
+    const float sigma = config_.range_noise_std_m;
     for (std::size_t i = b; i < e; ++i) {
       if (r[i] == RayCaster::kNoHit) continue;
-      r[i] = r[i] < config_.min_range_m ? kDiscard
-                                        : std::max(0.0f, r[i] + noise(sequence, static_cast<std::uint32_t>(i)));
+      if (r[i] < config_.min_range_m) {
+        r[i] = kDiscard;
+        continue;
+      }
+      if (sigma == 0.0f) continue;
+      const auto pair = static_cast<std::uint32_t>(i / 2);
+      if (pair != cached) {
+        z = normal_pair(config_.seed, sequence, pair);
+        cached = pair;
+      }
+      r[i] = std::max(0.0f, r[i] + sigma * z[i & 1u]);
     }
   };
   {

@@ -11,8 +11,8 @@
 //
 // Range model: a beam returns if the mesh is hit at true range r in [min_range_m, max_range_m];
 // its measured range is r + N(0, range_noise_std_m^2), the noise drawn from Random123 Philox keyed
-// by (seed, frame sequence) with the ray index as counter, so a scan does not depend on the thread
-// count or packet size. Hits closer than min_range_m (the blind zone) are discarded, neither point
+// by (seed, frame sequence) with the ray pair index as counter (Box-Muller: rays 2j and 2j + 1 take
+// the two outputs of one draw), so a scan does not depend on the thread count or packet size. Hits closer than min_range_m (the blind zone) are discarded, neither point
 // nor no-return; beams with nothing within max_range_m are no-returns.
 
 #include <cstdint>
