@@ -72,6 +72,12 @@ TestWindow make_window(std::uint32_t seed, int n, int K, const Eigen::Vector3d& 
   return w;
 }
 
+/// (double)(float)x through a volatile (GCC 12's SLP vectoriser folds the round trip away).
+double round_to_float(double x) {
+  volatile float f = static_cast<float>(x);
+  return static_cast<double>(f);
+}
+
 /// Builds the batch and constants the way the pipeline does (centre = float mean of the window).
 struct Built {
   rt::EmBatch batch;
@@ -89,9 +95,11 @@ Built build(const std::vector<TestWindow>& ws) {
     ew.point_count = static_cast<std::uint32_t>(w.points.cols());
     ew.component_offset = co;
     ew.component_count = static_cast<std::uint32_t>(w.gmm.size());
-    const Eigen::Vector3f c = w.points.cast<double>().rowwise().mean().cast<float>();
+    const Eigen::Vector3d cd = w.points.cast<double>().rowwise().mean();
+    const Eigen::Vector3d cr(round_to_float(cd.x()), round_to_float(cd.y()), round_to_float(cd.z()));
+    const Eigen::Vector3f c = cr.cast<float>();
     for (int k = 0; k < 3; ++k) ew.centre[k] = c[k];
-    b.centre.push_back(c.cast<double>());
+    b.centre.push_back(cr);
     for (Eigen::Index i = 0; i < w.points.cols(); ++i) {
       b.batch.x.push_back(w.points(0, i));
       b.batch.y.push_back(w.points(1, i));
@@ -100,8 +108,10 @@ Built build(const std::vector<TestWindow>& ws) {
     for (std::size_t k = 0; k < w.gmm.size(); ++k) {
       const Eigen::Matrix3d L = w.gmm.covariances[k].llt().matrixL();
       const Eigen::Matrix3d A = L.inverse();
-      const Eigen::Vector3f m = (w.gmm.means[k] - c.cast<double>()).cast<float>();
-      b.mean_f.push_back(m.cast<double>());
+      const Eigen::Vector3d md = w.gmm.means[k] - cr;
+      const Eigen::Vector3d mr(round_to_float(md.x()), round_to_float(md.y()), round_to_float(md.z()));
+      const Eigen::Vector3f m = mr.cast<float>();
+      b.mean_f.push_back(mr);
       const double log_det_u = -std::log(L.determinant());
       const float vals[10] = {m.x(),
                               m.y(),

@@ -33,6 +33,15 @@ double philox_uniform(std::uint64_t seed, std::uint64_t stream, std::uint64_t dr
   return static_cast<double>(bits & ((std::uint64_t{1} << 53) - 1)) * 0x1.0p-53;
 }
 
+/// (double)(float)x. The float goes through a volatile: GCC 12.2's SLP vectoriser folds
+/// float_extend(float_truncate(x)) of a 2-lane vector back to x at -O2/-O3 (checked on Debian 12's
+/// g++ 12.2.0, with and without -march=native), which silently left window centres unrounded and
+/// broke the float/double consistency the M-step relies on.
+double round_to_float(double x) {
+  volatile float f = static_cast<float>(x);
+  return static_cast<double>(f);
+}
+
 std::size_t uniform_index(double u, std::size_t n) {
   return std::min(n - 1, static_cast<std::size_t>(u * static_cast<double>(n)));
 }
@@ -274,11 +283,11 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
                                     .cast<double>()
                                     .rowwise()
                                     .mean();
-      const Eigen::Vector3f cf = c.cast<float>();
-      bw.centre[0] = cf.x();
-      bw.centre[1] = cf.y();
-      bw.centre[2] = cf.z();
-      centre[w] = cf.cast<double>();  // the exact centre the kernel subtracts
+      // The exact float centre the kernel subtracts, also in double (see round_to_float).
+      centre[w] = Eigen::Vector3d(round_to_float(c.x()), round_to_float(c.y()), round_to_float(c.z()));
+      bw.centre[0] = static_cast<float>(centre[w].x());
+      bw.centre[1] = static_cast<float>(centre[w].y());
+      bw.centre[2] = static_cast<float>(centre[w].z());
     }
   }
 
@@ -326,10 +335,10 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
       const auto& bw = batch.windows[w];
       float* c = constants.data() + std::size_t{bw.component_offset} * GMMX_EM_CONST_STRIDE;
       em_constants(params[w], std::max(config.reg_covar, 1e-12), c);
-      for (std::uint32_t k = 0; k < bw.component_count; ++k)
-        mean_f[bw.component_offset + k] =
-            Eigen::Vector3f(c[k * GMMX_EM_CONST_STRIDE], c[k * GMMX_EM_CONST_STRIDE + 1], c[k * GMMX_EM_CONST_STRIDE + 2])
-                .cast<double>();
+      for (std::uint32_t k = 0; k < bw.component_count; ++k) {
+        const Eigen::Vector3d& m = params[w].means[k];
+        mean_f[bw.component_offset + k] = Eigen::Vector3d(round_to_float(m.x()), round_to_float(m.y()), round_to_float(m.z()));
+      }
     }
     // E-step and sufficient statistics of all running windows: one launch.
     rt::em_step(runtime, batch, constants, active, stats);
