@@ -209,6 +209,7 @@ BENCHMARK(BM_ArmadilloSameWork)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowed_cpu_1thread, false, 1, 10, 10)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowed_cpu_budget, false, 0, 10, 10)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowed_opencl, true, 0, 10, 10)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_FitScan, windowless_cpu_1thread, false, 1, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowless_cpu_budget, false, 0, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
