@@ -1,6 +1,7 @@
 // Distance fields (pipeline/planner/distance_field.h): the Felzenszwalb-Huttenlocher EDT against
 // brute force and scipy.ndimage.distance_transform_edt, frontiers and their fields against brute force.
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <fstream>
 #include <vector>
@@ -64,6 +65,38 @@ TEST(DistanceTransform, MatchesBruteForceOnRandomGrids) {
         }
       }
   }
+}
+
+TEST(DistanceTransform, AnisotropicMatchesBruteForce) {
+  // The oblate-vehicle metric dx^2 + dy^2 + (s dz)^2, against a direct minimum over every site.
+  Rng r(3);
+  const rt::ThreadBudget budget(2);
+  for (const float s : {1.0f, 2.0f, 3.5f}) {
+    const Eigen::Vector3i dims(9, 8, 7);
+    const auto sites = random_sites(dims, 0.03, r);
+    std::vector<float> got(sites.size());
+    squared_distance_transform(sites.data(), dims, got.data(), budget, s);
+    for (int z = 0; z < dims.z(); ++z)
+      for (int y = 0; y < dims.y(); ++y)
+        for (int x = 0; x < dims.x(); ++x) {
+          double best = std::numeric_limits<double>::infinity();
+          for (int z2 = 0; z2 < dims.z(); ++z2)
+            for (int y2 = 0; y2 < dims.y(); ++y2)
+              for (int x2 = 0; x2 < dims.x(); ++x2) {
+                if (!sites[static_cast<std::size_t>(x2 + dims.x() * (y2 + dims.y() * z2))]) continue;
+                const double dz = static_cast<double>(s) * (z - z2);
+                best = std::min(best, double((x - x2) * (x - x2) + (y - y2) * (y - y2)) + dz * dz);
+              }
+          const float g = got[static_cast<std::size_t>(x + dims.x() * (y + dims.y() * z))];
+          if (std::isinf(best))
+            ASSERT_TRUE(std::isinf(g));
+          else
+            ASSERT_NEAR(g, best, 1e-3 * (1.0 + best)) << "s " << s << " cell " << x << "," << y << "," << z;
+        }
+  }
+  std::vector<std::uint8_t> one(8, 1);
+  std::vector<float> out(8);
+  EXPECT_THROW(squared_distance_transform(one.data(), {2, 2, 2}, out.data(), budget, 0.5f), std::invalid_argument);
 }
 
 TEST(DistanceTransform, MatchesScipyDistanceTransformEdt) {

@@ -73,8 +73,9 @@ rt::Runtime cpu_runtime() {
   return rt::Runtime(o);
 }
 
-/// Brute-force clearance check of a position against every occupied/unknown cell centre nearby.
-bool point_clear(const TestGrid& g, const Eigen::Vector3d& p, double radius) {
+/// Brute-force clearance check of a position against every occupied/unknown cell centre nearby: no
+/// such centre inside the vehicle's spheroid of half span `radius` and half height `half_height`.
+bool point_clear(const TestGrid& g, const Eigen::Vector3d& p, double radius, double half_height) {
   const GridView v = g.view();
   const Eigen::Vector3i c = g.spec.cell_of(p.cast<float>());
   if (!g.spec.in_bounds(c.x(), c.y(), c.z())) return false;
@@ -85,16 +86,19 @@ bool point_clear(const TestGrid& g, const Eigen::Vector3d& p, double radius) {
         const int x = c.x() + dx, y = c.y() + dy, z = c.z() + dz;
         if (!g.spec.in_bounds(x, y, z)) continue;
         if (v.classify(g.spec.linear(x, y, z)) == CellClass::Free) continue;
-        if ((g.spec.center_of(x, y, z).cast<double>() - p).norm() < radius) return false;
+        const Eigen::Vector3d d = g.spec.center_of(x, y, z).cast<double>() - p;
+        if ((d.x() * d.x() + d.y() * d.y()) / (radius * radius) + d.z() * d.z() / (half_height * half_height) < 1.0)
+          return false;
       }
   return true;
 }
 
-bool candidate_clear(const TestGrid& g, const Candidate& c, double radius) {
+bool candidate_clear(const TestGrid& g, const Candidate& c, const PlannerConfig& cfg) {
+  const double r = cfg.collision_radius_m, h = cfg.collision_half_height_m;
   for (double t = 0.0; t <= c.primitive.duration_s(); t += 0.01)
-    if (!point_clear(g, c.primitive.at(t).position, radius)) return false;
+    if (!point_clear(g, c.primitive.at(t).position, r, h)) return false;
   for (double t = 0.0; t <= c.stopping_path_duration_s(); t += 0.01)
-    if (!point_clear(g, c.stopping_path_position(t), radius)) return false;
+    if (!point_clear(g, c.stopping_path_position(t), r, h)) return false;
   return true;
 }
 
@@ -137,9 +141,15 @@ TEST(Planner, TurnsTowardUnknownSpaceInAKnownCorridor) {
   }
 }
 
-TEST(Planner, NeverReturnsAnActionThatComesCloserThanTheCollisionRadius) {
+class PlannerSafety : public ::testing::TestWithParam<double> {};
+
+// The oblate default (half height 0.25 m) and a sphere (half height = collision radius).
+INSTANTIATE_TEST_SUITE_P(VehicleShapes, PlannerSafety, ::testing::Values(0.25, 0.5));
+
+TEST_P(PlannerSafety, NeverReturnsAnActionThatComesCloserThanTheCollisionRadius) {
   auto runtime = cpu_runtime();
   PlannerConfig cfg;
+  cfg.collision_half_height_m = GetParam();
   Planner planner(runtime, cfg);
   r123::Philox4x32 rng;
   for (unsigned trial = 0; trial < 4; ++trial) {
@@ -161,7 +171,7 @@ TEST(Planner, NeverReturnsAnActionThatComesCloserThanTheCollisionRadius) {
     for (std::size_t i = 0; i < r.candidates.size(); ++i) {
       if (r.scores[i].feasible) {
         ++feasible;
-        EXPECT_TRUE(candidate_clear(g, r.candidates[i], cfg.collision_radius_m)) << "trial " << trial << " candidate " << i;
+        EXPECT_TRUE(candidate_clear(g, r.candidates[i], cfg)) << "trial " << trial << " candidate " << i;
         EXPECT_GE(r.scores[i].min_clearance_m, cfg.collision_radius_m);
       } else {
         ++infeasible;
@@ -170,7 +180,7 @@ TEST(Planner, NeverReturnsAnActionThatComesCloserThanTheCollisionRadius) {
     EXPECT_GT(feasible, 0) << trial;
     EXPECT_GT(infeasible, 0) << trial;
     ASSERT_FALSE(r.stopped);
-    EXPECT_TRUE(candidate_clear(g, r.candidates[static_cast<std::size_t>(r.chosen)], cfg.collision_radius_m));
+    EXPECT_TRUE(candidate_clear(g, r.candidates[static_cast<std::size_t>(r.chosen)], cfg));
   }
 }
 

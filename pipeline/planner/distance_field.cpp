@@ -82,9 +82,10 @@ struct Envelope {
 }  // namespace
 
 void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out,
-                                const rt::ThreadBudget& budget) {
+                                const rt::ThreadBudget& budget, float z_scale) {
   check_dims(dims);
   if (!sites || !out) throw std::invalid_argument("distance transform: null array");
+  if (!std::isfinite(z_scale) || z_scale < 1.0f) throw std::invalid_argument("distance transform: z_scale must be >= 1");
   const int nx = dims.x(), ny = dims.y(), nz = dims.z();
   const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
   budget.run([&] {
@@ -112,14 +113,17 @@ void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i
         for (std::size_t i = b; i < e; ++i) o[i] = std::min(o[i], next[i] + 1.0f);
       }
     });
-    // Pass 2 (x): lower envelope along contiguous x lines, of the squared z distances.
+    // Pass 2 (x): lower envelope along contiguous x lines, of the squared (scaled) z distances.
     const std::size_t lines_x = static_cast<std::size_t>(ny) * static_cast<std::size_t>(nz);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, lines_x, 64), [&](const tbb::blocked_range<std::size_t>& r) {
       Envelope env(nx);
       for (std::size_t line = r.begin(); line != r.end(); ++line) {
         float* row = out + line * static_cast<std::size_t>(nx);
 #pragma GCC ivdep
-        for (int x = 0; x < nx; ++x) env.f[static_cast<std::size_t>(x)] = row[x] * row[x];
+        for (int x = 0; x < nx; ++x) {
+          const float dz = z_scale * row[x];
+          env.f[static_cast<std::size_t>(x)] = dz * dz;
+        }
         env.transform(nx);
         std::copy(env.d.begin(), env.d.begin() + nx, row);
       }
@@ -150,10 +154,12 @@ float DistanceField::at_world(const Eigen::Vector3f& p) const {
 
 namespace {
 
-void euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget, DistanceField& field) {
+void euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget, DistanceField& field,
+                     float z_scale = 1.0f) {
   field.spec = spec;
+  field.z_scale = z_scale;
   field.distance_m.resize(spec.cell_count());
-  squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget);
+  squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget, z_scale);
   const float res = spec.resolution_m;
   float* d = field.distance_m.data();
   const std::size_t n = field.distance_m.size();
@@ -174,7 +180,7 @@ DistanceField euclidean_field(const GridSpec& spec, const std::uint8_t* sites, c
 }  // namespace
 
 void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, DistanceField& out,
-                       std::vector<std::uint8_t>& sites) {
+                       std::vector<std::uint8_t>& sites, float z_scale) {
   check_grid(grid);
   const std::size_t n = grid.spec.cell_count();
   sites.resize(n);
@@ -189,13 +195,13 @@ void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, Dis
         s[i] = static_cast<std::uint8_t>(obs[i] == 0 || !(lo[i] <= thr));  // unknown or occupied (NaN: occupied)
     });
   });
-  euclidean_field(grid.spec, sites.data(), budget, out);
+  euclidean_field(grid.spec, sites.data(), budget, out, z_scale);
 }
 
-DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget) {
+DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, float z_scale) {
   DistanceField out;
   std::vector<std::uint8_t> sites;
-  obstacle_distance(grid, budget, out, sites);
+  obstacle_distance(grid, budget, out, sites, z_scale);
   return out;
 }
 

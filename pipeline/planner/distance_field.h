@@ -28,13 +28,19 @@ inline constexpr float kInfiniteDistance = std::numeric_limits<float>::infinity(
 /// there is no site. Three separable passes: z (two sweeps, SIMD across whole xy planes), then the
 /// Felzenszwalb-Huttenlocher lower envelope of parabolas along x and along y, threaded over lines
 /// within the budget. Throws std::invalid_argument on non-positive dims.
+///
+/// z_scale != 1 gives the anisotropic transform min over sites of dx^2 + dy^2 + (z_scale dz)^2 (still
+/// exact: the metric stays separable), the distance for an oblate vehicle (see PlannerConfig).
+/// Throws std::invalid_argument unless z_scale is finite and >= 1.
 void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out_d2_cells,
-                                const rt::ThreadBudget& budget);
+                                const rt::ThreadBudget& budget, float z_scale = 1.0f);
 
 /// A distance field over a grid's cells.
 struct DistanceField {
   GridSpec spec;
   std::vector<float> distance_m;  ///< spec.cell_count() values, m
+  /// Vertical offsets count z_scale times (1: Euclidean); see squared_distance_transform.
+  float z_scale = 1.0f;
 
   bool empty() const { return distance_m.empty(); }
   float at(std::size_t i) const { return distance_m[i]; }
@@ -42,11 +48,12 @@ struct DistanceField {
   float at_world(const Eigen::Vector3f& p) const;
 };
 
-/// Euclidean distance (m) to the nearest cell that is occupied or unknown (the safety field).
-DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget);
+/// Euclidean distance (m) to the nearest cell that is occupied or unknown (the safety field); with
+/// z_scale > 1 the anisotropic distance sqrt(dx^2 + dy^2 + (z_scale dz)^2).
+DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, float z_scale = 1.0f);
 /// The same into `out`, reusing its storage and `sites_scratch` (no page faults on repeated calls).
 void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, DistanceField& out,
-                       std::vector<std::uint8_t>& sites_scratch);
+                       std::vector<std::uint8_t>& sites_scratch, float z_scale = 1.0f);
 
 /// Frontier cells: known free, with at least one unknown 6-neighbour inside the grid, and the cell
 /// centre inside `bounds`. Neighbours outside the grid do not count as unknown (the local grid's edge

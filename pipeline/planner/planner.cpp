@@ -13,6 +13,8 @@ void PlannerConfig::validate() const {
   primitives.validate();
   auto fail = [](const std::string& what) { throw std::invalid_argument("PlannerConfig: " + what); };
   if (!std::isfinite(collision_radius_m) || collision_radius_m < 0.0) fail("collision_radius_m must be finite and >= 0");
+  if (collision_radius_m > 0.0 && !(collision_half_height_m > 0.0 && collision_half_height_m <= collision_radius_m))
+    fail("collision_half_height_m must be in (0, collision_radius_m]");
   if (!std::isfinite(alpha) || alpha < 0.0) fail("alpha must be finite and >= 0");
   if (std::isnan(certain_free_log_odds) || std::isnan(certain_occupied_log_odds) ||
       !(certain_free_log_odds < certain_occupied_log_odds))
@@ -55,7 +57,10 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& c, doub
   const double step_m = path_step_cells * res;
   // Distances are between cell centres: a point is within sqrt(3)/2 res of its cell's centre, and a
   // point between two samples is within step/2 of one of them.
-  const double margin = (std::sqrt(3.0) / 2.0 + path_step_cells / 2.0) * res;
+  // In an anisotropic field (z offsets count s times) the cell offset and the half step grow to
+  // sqrt(1/4 + 1/4 + s^2/4) res and s step/2 (s >= 1); s = 1 gives the Euclidean margin.
+  const double s = obstacles.z_scale;
+  const double margin = (std::sqrt(0.5 + 0.25 * s * s) + s * path_step_cells / 2.0) * res;
   const double required = collision_radius_m + margin;
   double min_clearance = std::numeric_limits<double>::infinity();
   // Alg. 1 line 5: the primitive ...
@@ -85,7 +90,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   PlanResult result;
   {
     rt::ScopedTimer t(profiler, "planner.obstacle_edt");
-    obstacle_distance(grid, budget, obstacles_, obstacle_sites_);
+    obstacle_distance(grid, budget, obstacles_, obstacle_sites_, static_cast<float>(config_.vertical_scale()));
   }
   {
     rt::ScopedTimer t(profiler, "planner.frontiers");

@@ -20,6 +20,13 @@ namespace gmmx::planner {
 struct PlannerConfig {
   PrimitiveLibraryConfig primitives;  ///< Table I and the velocity bounds
   double collision_radius_m = 0.5;    ///< clearance to occupied/unknown cell centres: a ~0.6 m quadrotor's half span plus margin for tracking error
+  /// The vehicle is an oblate spheroid of half span collision_radius_m and this half height: a
+  /// multirotor is flat. The safety field then counts vertical offsets collision_radius_m /
+  /// collision_half_height_m times (an exact anisotropic EDT). 0.25 m: the quadrotor's ~0.15 m half
+  /// height plus margin. It also matters for the sensor: a +-15 deg LiDAR does not see the cells right
+  /// above and below itself until it has moved away from them, and a spherical vehicle would have to
+  /// see 2.7 m ahead at +-0.72 m before it could move at all. Equal to collision_radius_m: a sphere.
+  double collision_half_height_m = 0.25;
   /// Frontier distance d(x) metric. Euclidean by default: it is the paper's field ([14], Fig. 5c) and
   /// an EDT costs ~1/20 of the geodesic Dijkstra on a 100x100x60 grid, which keeps the planning step
   /// within budget; Geodesic avoids the pull through cave walls and is the candidate to measure in
@@ -47,6 +54,8 @@ struct PlannerConfig {
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;
+  /// z_scale of the safety field: collision_radius_m / collision_half_height_m (1 for a point vehicle).
+  double vertical_scale() const { return collision_radius_m > 0.0 ? collision_radius_m / collision_half_height_m : 1.0; }
 };
 
 /// The scores of one candidate (Algorithm 1 lines 5-10).
@@ -77,7 +86,9 @@ struct PlanResult {
 /// `bounds` when given), and the obstacle distance at its cell must be at least
 /// collision_radius + (sqrt(3)/2 + path_step_cells/2) res: the cell-centre field then guarantees a
 /// clearance of collision_radius from every occupied or unknown cell centre for every point of the
-/// continuous paths. Returns that guaranteed clearance (>= collision_radius_m), or -1 when unsafe.
+/// continuous paths. With an anisotropic field (z_scale s > 1) distances are in its metric and the
+/// margin becomes (sqrt(1/2 + s^2/4) + s path_step_cells/2) res: the spheroid of half span
+/// collision_radius and half height collision_radius / s is clear. Returns that guaranteed clearance (>= collision_radius_m), or -1 when unsafe.
 double safety_clearance(const DistanceField& obstacles, const Candidate& candidate, double collision_radius_m,
                         double path_step_cells, const Box* bounds = nullptr);
 
