@@ -162,11 +162,15 @@ TEST(World, BuiltinsAndPaths) {
   expect_format_error([&] { load_world(obj); }, obj + ".world.json", "not valid JSON");
 }
 
-TEST(World, SubtCaveStartsAreInsideTunnels) {
+class SubtWorlds : public ::testing::TestWithParam<const char*> {};
+INSTANTIATE_TEST_SUITE_P(Names, SubtWorlds, ::testing::Values("subt", "subt-west"));
+
+TEST_P(SubtWorlds, StartsAreInsideTunnels) {
   GMMX_SHARED_DATA_OR_SKIP(path, "subt-cave/cave_world.obj");
   const std::string data_dir = path.substr(0, path.size() - std::string("subt-cave/cave_world.obj").size());
   setenv("GMMX_DATA_DIR", data_dir.c_str(), 1);
-  const World w = load_world("subt");
+  const World w = load_world(GetParam());
+  EXPECT_EQ(w.name, GetParam());
   EXPECT_EQ(w.mesh.num_vertices(), 14065u);  // ../shared/data/README.md
   EXPECT_EQ(w.mesh.num_triangles(), 25175u);
   const Box b = w.mesh.bounds();
@@ -177,7 +181,7 @@ TEST(World, SubtCaveStartsAreInsideTunnels) {
   for (const auto& s : w.starts) {
     const Eigen::Vector3f p = s.position_m.cast<float>();
     EXPECT_TRUE(w.bounds.contains(p)) << s.name;
-    EXPECT_GT(rc.closest_distance(p), 1.0f) << s.name;
+    EXPECT_GT(rc.closest_distance(p), 2.0f) << s.name;
     // Enclosed: walls, floor and ceiling within 60 m in all six axis directions (the chambers are
     // long along x).
     for (int k = 0; k < 3; ++k)

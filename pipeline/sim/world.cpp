@@ -56,6 +56,23 @@ World subt(const std::string& path) {
   return w;
 }
 
+/// The evaluation region of the SubT cave (issue 6, Section VI): the paper explores a 30 x 40 x 6 m
+/// cave; the SubT cave is a 400 x 100 m lattice of ~4 m tunnels 20 m apart, so its west end, 40 x 40 m
+/// (x 10..50, y -20..20) and the mesh's full height, holds two tunnel crossings, dead ends and loops of
+/// about the paper's extent. Starts: tunnel centres (>= 2 m clearance, found by point queries), one
+/// per tunnel direction.
+World subt_west(const std::string& path) {
+  World w = subt(path);
+  w.name = "subt-west";
+  w.description = "40 x 40 x 12 m west end of the SubT cave (x 10..50, y -20..20): the evaluation region";
+  w.bounds.min = Eigen::Vector3f(10.0f, -20.0f, -3.3f);
+  w.bounds.max = Eigen::Vector3f(50.0f, 20.0f, 8.5f);
+  w.starts = {{"center", {30.0, 0.0, 2.5}, 0.0},
+              {"south-west", {20.0, -10.0, 2.5}, M_PI / 2.0},
+              {"north-east", {40.0, 10.0, 2.5}, -M_PI / 2.0}};
+  return w;
+}
+
 Eigen::Vector3f vec3(const nlohmann::json& j, const std::string& file, const std::string& what) {
   if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number())
     throw io::FormatError(file + ": " + what + " must be an array of 3 numbers");
@@ -123,22 +140,25 @@ std::vector<WorldInfo> builtin_worlds() {
     s.missing = std::string("needs ../shared/data/") + kSubtFile + " (or $GMMX_DATA_DIR/" + kSubtFile + ")";
   }
   out.push_back(s);
+  WorldInfo west{"subt-west", "40 x 40 x 12 m west end of the SubT cave: the evaluation region, 3 start poses",
+                 s.available, s.missing};
+  out.push_back(west);
   return out;
 }
 
 World load_world(const std::string& name, std::uint64_t seed) {
   if (name == "cave") return cave(seed);
   if (name == "box-room") return box_room();
-  if (name == "subt") {
+  if (name == "subt" || name == "subt-west") {
     const auto p = find_shared_data(kSubtFile);
     if (!p)
-      throw std::invalid_argument(std::string("world 'subt' needs ") + kSubtFile +
+      throw std::invalid_argument("world '" + name + "' needs " + kSubtFile +
                                   " under $GMMX_DATA_DIR, ../shared/data or ../../shared/data; not found");
-    return subt(*p);
+    return name == "subt" ? subt(*p) : subt_west(*p);
   }
   std::error_code ec;
   if (!std::filesystem::is_regular_file(name, ec))
-    throw std::invalid_argument("unknown world '" + name + "': not a built-in (cave, box-room, subt) nor a mesh file");
+    throw std::invalid_argument("unknown world '" + name + "': not a built-in (cave, box-room, subt, subt-west) nor a mesh file");
   World w;
   w.name = name;
   w.description = "mesh file " + name;
