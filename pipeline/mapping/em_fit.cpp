@@ -279,10 +279,12 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
     bw.component_offset = comp_offset;
     comp_offset += bw.component_count;
     if (n > 0) {
-      const Eigen::Vector3d c = windows.points.middleCols(static_cast<Eigen::Index>(a), static_cast<Eigen::Index>(n))
-                                    .cast<double>()
-                                    .rowwise()
-                                    .mean();
+      // Plain loop: Eigen's vectorised rowwise().mean() trips GCC 12's -Wmaybe-uninitialized
+      // under -O2 -fsanitize (the asan preset).
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      for (std::size_t i = a; i < a + n; ++i)
+        c += windows.points.col(static_cast<Eigen::Index>(i)).cast<double>();
+      c /= static_cast<double>(n);
       // The exact float centre the kernel subtracts, also in double (see round_to_float).
       centre[w] = Eigen::Vector3d(round_to_float(c.x()), round_to_float(c.y()), round_to_float(c.z()));
       bw.centre[0] = static_cast<float>(centre[w].x());
