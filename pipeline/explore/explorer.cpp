@@ -133,11 +133,11 @@ struct Explorer::State {
     if (!world.bounds.contains(start.position_m.cast<float>()))
       throw std::invalid_argument("start pose '" + start.name + "' lies outside the exploration bounds of " + world.name);
     const float clearance = caster.closest_distance(start.position_m.cast<float>(), kClearanceQueryRadiusM);
-    if (static_cast<double>(clearance) < std::max(cfg.vehicle_radius_m, cfg.start_free_radius_m))
+    if (static_cast<double>(clearance) < cfg.planner.collision_radius_m)
       throw std::invalid_argument("start pose '" + start.name + "' has only " + std::to_string(clearance) +
-                                  " m clearance to the world (needs " +
-                                  std::to_string(std::max(cfg.vehicle_radius_m, cfg.start_free_radius_m)) + " m)");
-    mark_free_ball(start.position_m, cfg.start_free_radius_m);
+                                  " m clearance to the world (the planner needs " +
+                                  std::to_string(cfg.planner.collision_radius_m) + " m)");
+    mark_free_ball(start.position_m, std::min(cfg.start_free_radius_m, static_cast<double>(clearance)));
     trajectory = planner::MotionPrimitive::stopping(planner::State::hover(start.position_m, start.yaw_rad),
                                                     cfg.planner.primitives.stop_duration_s);
     summary.mode = to_string(cfg.mode);

@@ -60,12 +60,13 @@ struct ExplorerConfig {
   /// quadrotor's half span. The planner keeps planner.collision_radius_m (larger) from occupied
   /// and unknown cells.
   double vehicle_radius_m = 0.25;
-  /// Cells of the local grid within this radius of the start are marked free at t = 0: the vehicle
-  /// starts in free space (the start pose is checked against the world's mesh), and a LiDAR with a
-  /// +-15 deg vertical field of view cannot see the cells right above and below itself, so without
-  /// it the safety check would reject every action from the start, the stopping one included.
-  /// 1 m: the planner's collision radius plus its sampling margin, rounded up.
-  double start_free_radius_m = 1.0;
+  /// The launch zone: cells of the local grid within this radius of the start (or within the start's
+  /// clearance to the world, if that is smaller) are marked free at t = 0. The vehicle starts in free
+  /// space, and a LiDAR with a +-15 deg vertical field of view cannot see the cells right above and
+  /// below itself: the vertical band it sees at distance d is +-0.27 d, so with the planner's safety
+  /// volume (0.42 m vertical requirement, margins included) nothing closer than about 1.6 m ahead is
+  /// known well enough to fly through until the vehicle has moved. 2 m covers that band.
+  double start_free_radius_m = 2.0;
   /// Stop early once the planner has found no feasible action this many rounds in a row with the
   /// vehicle at rest (exploration is over or the vehicle is boxed in). 0: never.
   int stop_after_stuck_rounds = 30;
