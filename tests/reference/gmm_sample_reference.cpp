@@ -25,7 +25,13 @@ Eigen::Matrix3Xd sample_component(const GaussianComponent& c, std::uint64_t seed
     const double r23 = std::sqrt(-2.0 * std::log(u[2]));
     const Eigen::Vector3d z(r01 * std::cos(2.0 * std::numbers::pi * u[1]), r01 * std::sin(2.0 * std::numbers::pi * u[1]),
                             r23 * std::cos(2.0 * std::numbers::pi * u[3]));
-    out.col(j) = mu + L * z;
+    // Plain loops: Eigen's fixed-size product trips a GCC 12 AVX-512 maybe-uninitialized false
+    // positive in the sanitizer build.
+    for (int row = 0; row < 3; ++row) {
+      double x = mu(row);
+      for (int col = 0; col <= row; ++col) x += L(row, col) * z(col);
+      out(row, j) = x;
+    }
   }
   return out;
 }
