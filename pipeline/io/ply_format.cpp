@@ -1,5 +1,7 @@
 #include "pipeline/io/ply_format.h"
 
+#include "pipeline/io/text_fields.h"
+
 #include <bit>
 #include <charconv>
 #include <cmath>
@@ -12,19 +14,6 @@ namespace {
 
 [[noreturn]] void fail(const std::string& file, const std::string& what) {
   throw FormatError(file + ": " + what);
-}
-
-std::vector<std::string_view> split_ws(std::string_view line) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    std::size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
 }
 
 bool parse_size(std::string_view s, std::size_t* out) {
@@ -207,10 +196,10 @@ Header parse_header(std::string_view data, const std::string& file) {
     return true;
   };
   std::string_view line;
-  if (!next_line(&line) || split_ws(line).size() != 1 || split_ws(line)[0] != "ply")
+  if (!next_line(&line) || split_fields(line).size() != 1 || split_fields(line)[0] != "ply")
     fail(file, "not a PLY file (the first line must be 'ply')");
   while (next_line(&line)) {
-    const auto tok = split_ws(line);
+    const auto tok = split_fields(line);
     const std::string where = "header line " + std::to_string(line_no) + ": ";
     if (tok.empty()) continue;
     if (tok[0] == "comment" || tok[0] == "obj_info") continue;

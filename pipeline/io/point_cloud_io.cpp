@@ -3,6 +3,8 @@
 // Every reader validates the header against the data before it reads a value.
 #include "pipeline/io/point_cloud_io.h"
 
+#include "pipeline/io/text_fields.h"
+
 #include <bzlib.h>
 
 #include <algorithm>
@@ -34,28 +36,6 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 
 std::string strip_bz2(const std::string& path) {
   return is_bzip2_path(path) ? path.substr(0, path.size() - 4) : path;
-}
-
-std::vector<std::string_view> split_ws(std::string_view line, bool commas = false) {
-  std::vector<std::string_view> out;
-  auto sep = [commas](char c) { return c == ' ' || c == '\t' || c == '\r' || (commas && c == ','); };
-  std::size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && sep(line[i])) ++i;
-    std::size_t j = i;
-    while (j < line.size() && !sep(line[j])) ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
-bool parse_double(std::string_view s, double* v) {
-  const char* b = s.data();
-  const char* e = s.data() + s.size();
-  if (b != e && *b == '+') ++b;
-  const auto r = std::from_chars(b, e, *v);
-  return r.ec == std::errc() && r.ptr == e && b != e;
 }
 
 bool parse_size(std::string_view s, std::size_t* v) {
@@ -171,7 +151,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
   std::string_view line;
   while (lines.next(&line)) {
     const std::string where = "header line " + std::to_string(lines.line_no()) + ": ";
-    const auto tok = split_ws(line);
+    const auto tok = split_fields(line);
     if (tok.empty() || tok[0][0] == '#') continue;
     const std::string key = std::string(tok[0]);
     auto sizes_of = [&](std::vector<std::size_t>* out) {
@@ -302,7 +282,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
     std::size_t row = 0;
     std::vector<double> vals(columns);
     while (lines.next(&line)) {
-      const auto tok = split_ws(line);
+      const auto tok = split_fields(line);
       if (tok.empty()) continue;
       if (row == points)
         fail(file, "line " + std::to_string(lines.line_no()) + ": data has more rows than the declared POINTS " +
@@ -485,7 +465,7 @@ PointCloud read_xyz(const std::string& data, const std::string& file) {
   while (lines.next(&line)) {
     const std::size_t hash = line.find('#');
     if (hash != std::string_view::npos) line = line.substr(0, hash);
-    const auto tok = split_ws(line, /*commas=*/true);
+    const auto tok = split_fields(line, /*commas=*/true);
     if (tok.empty()) continue;
     if (tok.size() < 3)
       fail(file, "line " + std::to_string(lines.line_no()) + ": expected at least 3 numbers (x y z), found " +

@@ -1,5 +1,7 @@
 #include "pipeline/sim/file_source.h"
 
+#include "pipeline/io/text_fields.h"
+
 #include <algorithm>
 #include <charconv>
 #include <cmath>
@@ -16,27 +18,8 @@ using io::FormatError;
 
 [[noreturn]] void fail(const std::string& file, const std::string& what) { throw FormatError(file + ": " + what); }
 
-std::vector<std::string_view> split_ws(std::string_view line) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  auto sep = [](char c) { return c == ' ' || c == '\t' || c == '\r' || c == ','; };
-  while (i < line.size()) {
-    while (i < line.size() && sep(line[i])) ++i;
-    std::size_t j = i;
-    while (j < line.size() && !sep(line[j])) ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
-bool parse_double(std::string_view s, double* v) {
-  const char* b = s.data();
-  const char* e = s.data() + s.size();
-  if (b != e && *b == '+') ++b;
-  const auto r = std::from_chars(b, e, *v);
-  return b != e && r.ec == std::errc() && r.ptr == e && std::isfinite(*v);
-}
+/// A finite number filling the whole field (pose files and times have no NaN).
+bool parse_double(std::string_view s, double* v) { return io::parse_double(s, v) && std::isfinite(*v); }
 
 /// Calls fn(line_no, fields) for every non-blank, non-comment line.
 template <class F>
@@ -50,7 +33,7 @@ void for_each_line(const std::string& data, F&& fn) {
     ++line_no;
     const std::size_t hash = line.find('#');
     if (hash != std::string_view::npos) line = line.substr(0, hash);
-    const auto tok = split_ws(line);
+    const auto tok = io::split_fields(line, /*commas=*/true);
     if (!tok.empty()) fn(line_no, tok);
   }
 }

@@ -1,5 +1,7 @@
 #include "pipeline/sim/mesh.h"
 
+#include "pipeline/io/text_fields.h"
+
 #include <algorithm>
 #include <bit>
 #include <charconv>
@@ -18,27 +20,6 @@ namespace {
 using io::FormatError;
 
 [[noreturn]] void fail(const std::string& file, const std::string& what) { throw FormatError(file + ": " + what); }
-
-std::vector<std::string_view> split_ws(std::string_view line) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    std::size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    if (j > i) out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
-
-bool parse_double(std::string_view s, double* v) {
-  const char* b = s.data();
-  const char* e = s.data() + s.size();
-  if (b != e && *b == '+') ++b;
-  const auto r = std::from_chars(b, e, *v);
-  return b != e && r.ec == std::errc() && r.ptr == e;
-}
 
 bool parse_long(std::string_view s, long long* v) {
   const char* b = s.data();
@@ -184,7 +165,7 @@ TriangleMesh parse_obj(const std::string& data, const std::string& name) {
     ++line_no;
     const std::size_t hash = line.find('#');
     if (hash != std::string_view::npos) line = line.substr(0, hash);
-    const auto tok = split_ws(line);
+    const auto tok = io::split_fields(line);
     if (tok.empty()) continue;
     const std::string where = "line " + std::to_string(line_no) + ": ";
     if (tok[0] == "v") {
@@ -192,7 +173,7 @@ TriangleMesh parse_obj(const std::string& data, const std::string& name) {
         fail(name, where + "a vertex needs 3 coordinates ('v x y z')");
       for (int k = 1; k <= 3; ++k) {
         double c = 0.0;
-        if (!parse_double(tok[static_cast<std::size_t>(k)], &c))
+        if (!io::parse_double(tok[static_cast<std::size_t>(k)], &c))
           fail(name, where + "'" + std::string(tok[static_cast<std::size_t>(k)]) + "' is not a number");
         if (!std::isfinite(c)) fail(name, where + "non-finite vertex coordinate");
         b.v.push_back(static_cast<float>(c));
