@@ -9,6 +9,9 @@ function(gmmx_set_target_properties target)
     target_compile_options(${target} PRIVATE -march=native)
   endif()
   if(GMMX_SANITIZE)
+    # GCC 12 reports false -Wmaybe-uninitialized in Eigen's AVX-512 reductions once the sanitizers
+    # change inlining; the release build keeps the warning as an error.
+    target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
     target_compile_options(${target} PUBLIC -fsanitize=address,undefined -fno-sanitize-recover=undefined)
     target_link_options(${target} PUBLIC -fsanitize=address,undefined)
   endif()
