@@ -184,6 +184,32 @@ TEST_P(PlannerSafety, NeverReturnsAnActionThatComesCloserThanTheCollisionRadius)
   }
 }
 
+TEST(Planner, BacksAwayFromAnObstacleRevealedInsideItsSafetyVolume) {
+  // A wall 0.6 m to the vehicle's left, inside the 0.5 m radius plus margin: without the escape rule
+  // every path, hovering included, fails the full clearance and the vehicle would freeze.
+  auto runtime = cpu_runtime();
+  PlannerConfig cfg;
+  Planner planner(runtime, cfg);
+  TestGrid g({60, 60, 30}, {-6.0f, -6.0f, -3.0f}, 0.2f);
+  g.fill(CellClass::Free);
+  g.paint({-6.0f, 0.6f, -3.0f}, {6.0f, 1.0f, 3.0f}, CellClass::Occupied);
+  const State start = State::hover({0.1, 0.1, 0.1}, 0.0);
+  const DistanceField field = obstacle_distance(g.view(), rt::ThreadBudget(1), static_cast<float>(cfg.vertical_scale()));
+  const double start_distance = static_cast<double>(field.at_world(start.position.cast<float>()));
+  ASSERT_LT(start_distance, cfg.collision_radius_m + 0.2) << "the wall must be inside the safety volume";
+  const PlanResult r = planner.plan(g.view(), g.box(), start);
+  ASSERT_FALSE(r.stopped);
+  for (std::size_t i = 0; i < r.candidates.size(); ++i) {
+    if (!r.scores[i].feasible) continue;
+    const Candidate& c = r.candidates[i];
+    for (double t = 0.0; t <= c.primitive.duration_s(); t += 0.05)
+      EXPECT_GE(static_cast<double>(field.at_world(c.primitive.at(t).position.cast<float>())) + 1e-6, start_distance - 0.5 * 0.2)
+          << "candidate " << i << " comes closer than the vehicle already is";
+  }
+  const Eigen::Vector3d end = r.trajectory.at(r.trajectory.duration_s()).position;
+  EXPECT_LT(end.y(), start.position.y()) << "it moves away from the wall";
+}
+
 TEST(Planner, StopsWhenNothingIsFeasible) {
   auto runtime = cpu_runtime();
   Planner planner(runtime);

@@ -61,7 +61,13 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& c, doub
   // sqrt(1/4 + 1/4 + s^2/4) res and s step/2 (s >= 1); s = 1 gives the Euclidean margin.
   const double s = obstacles.z_scale;
   const double margin = (std::sqrt(0.5 + 0.25 * s * s) + s * path_step_cells / 2.0) * res;
-  const double required = collision_radius_m + margin;
+  // Escape: a scan can reveal an obstacle inside the safety volume of the vehicle where it already
+  // stands (the stopping path was checked on the older map). No path could then keep the full
+  // radius and the vehicle would freeze for good; instead accept paths that never come closer than
+  // it already is, so it can back away. Not below the margin: a vehicle whose own cell is unknown or
+  // occupied stays put.
+  const double start_distance = obstacles.at_world(c.primitive.start().position.cast<float>());
+  const double required = std::max(std::min(collision_radius_m + margin, start_distance), margin);
   double min_clearance = std::numeric_limits<double>::infinity();
   // Alg. 1 line 5: the primitive ...
   const bool path_ok = check_path(
@@ -73,7 +79,7 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& c, doub
       obstacles, [&](double t) { return Eigen::Vector3d(c.stopping.derivative(0, t).head<3>()); },
       c.stopping.duration_s(), c.stopping.max_speed_bound_mps(), step_m, required, bounds, min_clearance);
   if (!stop_ok) return -1.0;
-  return min_clearance - margin;  // guaranteed clearance to cell centres, >= collision_radius_m
+  return min_clearance - margin;  // guaranteed clearance to cell centres: >= collision_radius_m unless escaping
 }
 
 Planner::Planner(rt::Runtime& runtime, PlannerConfig config) : runtime_(runtime), config_(std::move(config)) {

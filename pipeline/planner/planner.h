@@ -89,6 +89,9 @@ struct PlanResult {
 /// continuous paths. With an anisotropic field (z_scale s > 1) distances are in its metric and the
 /// margin becomes (sqrt(1/2 + s^2/4) + s path_step_cells/2) res: the spheroid of half span
 /// collision_radius and half height collision_radius / s is clear. Returns that guaranteed clearance (>= collision_radius_m), or -1 when unsafe.
+/// Escape: when the start itself is closer than that to an obstacle (a newer scan revealed it), the
+/// requirement drops to the start's own distance (never below the margin), so paths that do not come
+/// closer than the vehicle already is stay feasible and it can back away instead of freezing.
 double safety_clearance(const DistanceField& obstacles, const Candidate& candidate, double collision_radius_m,
                         double path_step_cells, const Box* bounds = nullptr);
 
