@@ -52,6 +52,10 @@ file(GLOB GMMX_FALLBACK_SOURCES CONFIGURE_DEPENDS fallback/*.cpp)
 add_library(gmmx_fallback STATIC ${GMMX_FALLBACK_SOURCES})
 target_link_libraries(gmmx_fallback PUBLIC gmmx_kernels Eigen3::Eigen TBB::tbb OpenMP::OpenMP_CXX)
 gmmx_set_target_properties(gmmx_fallback)
+# The sampling loop (kernels/gmm_sample.h) vectorises only when sqrt need not set errno and float
+# compares may be assumed not to trap (its argument is never negative; no result changes). GCC 12
+# ignores no-math-errno in a #pragma GCC optimize, so per file here.
+set_source_files_properties(fallback/gmm_sample.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 # runtime/: kernel API, backend selection, OpenCL context and program cache, thread budget, timers.
 file(GLOB GMMX_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)

@@ -4,6 +4,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+// CMakeLists.txt compiles this file with -fno-math-errno -fno-trapping-math, so the loop over
+// samples vectorises (16 samples per AVX-512 vector).
 #include "kernels/gmm_sample.h"
 
 namespace gmmx::fallback {
@@ -15,15 +17,19 @@ void gmm_sample(const rt::ThreadBudget& budget, const rt::SampleBatch& batch, st
   budget.run([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, M, 1), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t m = r.begin(); m != r.end(); ++m) {
-        const float* f = batch.factors.data() + rt::kSampleFactorStride * m;
+        // Locals, not the closure or the factor array: the stores to o could alias those, which
+        // would keep the loads inside the loop and the loop scalar.
+        float f[rt::kSampleFactorStride];
+        for (std::size_t i = 0; i < rt::kSampleFactorStride; ++i) f[i] = batch.factors[rt::kSampleFactorStride * m + i];
+        const gmmx_u32 slo = seed_lo, shi = seed_hi;
         const auto klo = static_cast<gmmx_u32>(batch.keys[m]);
         const auto khi = static_cast<gmmx_u32>(batch.keys[m] >> 32);
         const std::uint32_t begin = batch.offsets[m], end = batch.offsets[m + 1];
         float* o = out.data() + 3 * std::size_t{begin};
-#pragma omp simd
-        for (std::uint32_t j = 0; j < end - begin; ++j) {
+        const std::size_t count = end - begin;
+        for (std::size_t j = 0; j < count; ++j) {
           float z[3], x[3];
-          gmmx_sample_normals(seed_lo, seed_hi, klo, khi, j, z);
+          gmmx_sample_normals(slo, shi, klo, khi, static_cast<gmmx_u32>(j), z);
           gmmx_sample_transform(f, z, x);
           o[3 * j + 0] = x[0];
           o[3 * j + 1] = x[1];

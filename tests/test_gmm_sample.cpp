@@ -3,10 +3,12 @@
 #include <cmath>
 #include <random>
 
+#include <Random123/philox.h>
 #include <gtest/gtest.h>
 
 #include "pipeline/map/gmm_sampling.h"
 #include "reference/gmm_sample_reference.h"
+#include "kernels/gmm_sample.h"
 #include "runtime/gmm_sample.h"
 #include "runtime/runtime.h"
 #include "support/test_support.h"
@@ -20,6 +22,9 @@ constexpr double kParityRelTolerance = 1e-5;
 /// Statistical bounds for n = 20000 samples: the mean within 5 standard errors per axis, each
 /// covariance entry within 5 standard errors (sqrt((s_ii s_jj + s_ij^2) / n)).
 constexpr double kStdErrors = 5.0;
+/// The shared float log (relative) and sin/cos of a turn (absolute) against double libm: a few ulp.
+constexpr double kPolyRelTolerance = 5e-7;
+constexpr double kPolyAbsTolerance = 5e-7;
 
 GaussianComponent random_component(std::mt19937& rng, float mean_scale) {
   std::uniform_real_distribution<float> u(-1.0f, 1.0f), s(0.01f, 0.3f);
@@ -107,6 +112,40 @@ TEST_P(GmmSample, ComponentSamplesDoNotDependOnTheRestOfTheBatch) {
   // Another seed gives other points.
   const auto s3 = sample_gmms_with_counts(runtime, sb, only_b, 10);
   EXPECT_NE(s3.points, s2.points);
+}
+
+TEST(GmmSamplePhilox, SharedPhiloxMatchesRandom123) {
+  // kernels/gmm_sample.h writes Philox4x32-10 on scalars (so the CPU loop vectorises): it must give
+  // Random123's words for every counter and key.
+  r123::Philox4x32 philox;
+  std::mt19937 rng(99);
+  for (int i = 0; i < 2000; ++i) {
+    const std::uint32_t c[4] = {std::uint32_t(rng()), std::uint32_t(rng()), std::uint32_t(rng()), std::uint32_t(i % 3 ? rng() : 0u)};
+    const std::uint32_t k[2] = {std::uint32_t(rng()), std::uint32_t(rng())};
+    const auto ref = philox(r123::Philox4x32::ctr_type{{c[0], c[1], c[2], c[3]}}, r123::Philox4x32::key_type{{k[0], k[1]}});
+    gmmx_u32 r0 = c[0], r1 = c[1], r2 = c[2], r3 = c[3], k0 = k[0], k1 = k[1];
+    GMMX_SAMPLE_PHILOX4X32_10(r0, r1, r2, r3, k0, k1);
+    ASSERT_EQ(r0, ref[0]);
+    ASSERT_EQ(r1, ref[1]);
+    ASSERT_EQ(r2, ref[2]);
+    ASSERT_EQ(r3, ref[3]);
+  }
+}
+
+TEST(GmmSamplePhilox, LogAndTurnMatchLibm) {
+  // The shared polynomials against double libm on every 24-bit uniform of a sparse sweep.
+  double worst_log = 0.0, worst_trig = 0.0;
+  for (std::uint32_t k = 0; k < (1u << 24); k += 997) {
+    const std::uint32_t bits = (k << 8) | 0x5au;
+    const float u = gmmx_sample_uniform(bits);
+    worst_log = std::max(worst_log, std::abs(double(gmmx_sample_log(u)) - std::log(double(u))) / std::max(1e-30, std::abs(std::log(double(u)))));
+    float c, s;
+    gmmx_sample_cos_sin_turn(bits, &c, &s);
+    const double a = 2.0 * 3.14159265358979323846 * double(u);
+    worst_trig = std::max({worst_trig, std::abs(double(c) - std::cos(a)), std::abs(double(s) - std::sin(a))});
+  }
+  EXPECT_LE(worst_log, kPolyRelTolerance);
+  EXPECT_LE(worst_trig, kPolyAbsTolerance);
 }
 
 TEST_P(GmmSample, BackendsAgreeWithTheCpu) {
