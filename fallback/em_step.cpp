@@ -5,6 +5,7 @@
 #include <bit>
 #include <cmath>
 #include <memory>
+#include <stdexcept>
 #include <vector>
 
 #include <tbb/blocked_range.h>
@@ -19,6 +20,9 @@ namespace {
 /// added to the chunk's double accumulators (each of the 16 lanes sums 16 of them, so float keeps
 /// ~7 digits; larger blocks amortise the horizontal reductions of the 10 sums per component).
 constexpr std::uint32_t kBlock = 256;
+
+/// Mixtures up to this size keep a block's log-probabilities on the stack (16 x 256 floats, 16 KiB).
+constexpr std::uint32_t kStackComponents = 16;
 
 /// exp(x) for x <= 0 (the max-shifted log-probabilities), written so the compiler vectorises it
 /// (libm's expf does not vectorise without -ffast-math). Cephes expf: Cody-Waite reduction by ln 2,
@@ -82,9 +86,12 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
                    double* stats, double* log_likelihood) {
   const std::uint32_t M = w.component_count;
   const float* c = a.constants + static_cast<std::size_t>(w.component_offset) * GMMX_EM_CONST_STRIDE;
-  // Uninitialised: every entry read is written first in the same block.
-  const std::unique_ptr<float[]> lp_storage(new float[static_cast<std::size_t>(M) * kBlock]);
-  float* lp = lp_storage.get();
+  // Uninitialised: every entry read is written first in the same block. On the stack for the
+  // paper's window size (no allocation per chunk), on the heap for larger mixtures.
+  alignas(64) float lp_small[kStackComponents * kBlock];
+  std::unique_ptr<float[]> lp_heap;
+  if (M > kStackComponents) lp_heap.reset(new float[static_cast<std::size_t>(M) * kBlock]);
+  float* lp = lp_heap ? lp_heap.get() : lp_small;
   alignas(64) float lx[kBlock];
   alignas(64) float ly[kBlock];
   alignas(64) float lz[kBlock];
@@ -185,6 +192,45 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
 }
 
 }  // namespace
+
+std::size_t em_window_scratch_size(const EmWindowView& w) {
+  const std::size_t chunks = (std::size_t{w.point_count} + kEmChunkPoints - 1) / kEmChunkPoints;
+  return chunks * (static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1);
+}
+
+void em_step_window(const EmStepArgs& a, std::uint32_t window, std::span<double> scratch) {
+  const EmWindowView& w = a.windows[window];
+  const std::uint32_t chunks = (w.point_count + kEmChunkPoints - 1) / kEmChunkPoints;
+  const std::size_t width = static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1;
+  if (scratch.size() < chunks * width) throw std::invalid_argument("em_step_window: scratch too small");
+  auto run_chunk = [&](std::uint32_t c) {
+    const std::uint32_t start = c * kEmChunkPoints;
+    double* slot = scratch.data() + c * width;
+    std::fill_n(slot, width, 0.0);  // by the thread that fills it, while it is in its cache
+    process_chunk(a, w, start, std::min(kEmChunkPoints, w.point_count - start), slot + 1, slot);
+  };
+  if (chunks > 1) {
+    tbb::parallel_for(
+        tbb::blocked_range<std::uint32_t>(0, chunks, 1),
+        [&](const tbb::blocked_range<std::uint32_t>& range) {
+          for (std::uint32_t c = range.begin(); c != range.end(); ++c) run_chunk(c);
+        },
+        tbb::simple_partitioner());
+  } else if (chunks == 1) {
+    run_chunk(0);
+  }
+  // The reduction of em_step, for this window alone: chunks in order.
+  const std::size_t n = width - 1;
+  double* dst = a.component_stats + static_cast<std::size_t>(w.component_offset) * GMMX_EM_STAT_STRIDE;
+  std::fill_n(dst, n, 0.0);
+  double ll = 0.0;
+  for (std::uint32_t c = 0; c < chunks; ++c) {
+    const double* slot = scratch.data() + c * width;
+    ll += slot[0];
+    for (std::size_t k = 0; k < n; ++k) dst[k] += slot[1 + k];
+  }
+  a.window_log_likelihood[window] = ll;
+}
 
 void em_step(const EmStepArgs& a) {
   // Fixed partition: every active window is cut into chunks of kEmChunkPoints points.

@@ -5,6 +5,7 @@
 // per chunk, chunks reduced in order: the result does not depend on the thread count.
 #include <cstddef>
 #include <cstdint>
+#include <span>
 
 namespace gmmx::fallback {
 
@@ -34,5 +35,14 @@ inline constexpr std::uint32_t kEmChunkPoints = 512;
 
 /// Runs inside the caller's TBB arena (the runtime's ThreadBudget).
 void em_step(const EmStepArgs& args);
+
+/// Doubles of scratch em_step_window needs for window w (its chunks' partials).
+std::size_t em_window_scratch_size(const EmWindowView& w);
+
+/// em_step for the single window args.windows[window] (args.active is not read): the same chunk
+/// partition, arithmetic and reduction order, so its statistics are bit-identical to em_step's.
+/// Chunks run in a nested tbb::parallel_for. Writes only that window's statistics and
+/// log-likelihood, so calls for different windows may run concurrently (each with its own scratch).
+void em_step_window(const EmStepArgs& args, std::uint32_t window, std::span<double> scratch);
 
 }  // namespace gmmx::fallback

@@ -16,12 +16,16 @@
 // Accuracy: responsibilities in float32; partial sums in float32 over blocks of at most 256 points,
 // reduced in double in a fixed order, so results do not depend on the thread count or work-group
 // scheduling (deterministic on each backend).
+//
+// On the CPU, EmCpuWindows runs the same computation one window at a time, so a caller can run each
+// window's EM loop as one task (pipeline/mapping/em_fit.cpp does); its statistics are bit-identical.
 
 #include <cstdint>
 #include <memory>
 #include <span>
 #include <vector>
 
+#include "fallback/em_step.h"
 #include "kernels/em_step.h"
 #include "runtime/runtime.h"
 
@@ -69,5 +73,29 @@ void validate_em_batch(const EmBatch& batch);
 /// point_count 0 gives zero statistics.
 void em_step(Runtime& runtime, const EmBatch& batch, std::span<const float> constants,
              std::span<const std::uint32_t> active, EmStatistics& out);
+
+/// The CPU fallback of em_step one window at a time, for callers that run each window's whole EM
+/// loop as one parallel task (fit_windows on the CPU backend: no batch-wide barrier per
+/// iteration, and windows that converge early free their thread for the others). The statistics
+/// are bit-identical to em_step's on the CPU (same chunks, arithmetic and reduction order).
+class EmCpuWindows {
+ public:
+  /// Validates the batch (validate_em_batch); the batch must outlive this object.
+  explicit EmCpuWindows(const EmBatch& batch);
+  /// Sizes out for the batch (as em_step does on first use).
+  void prepare(EmStatistics& out) const;
+  /// Doubles of scratch window w needs.
+  std::size_t scratch_size(std::uint32_t w) const;
+  /// E-step and statistics of window w: writes its entries of out (prepared) and nothing else.
+  /// Throws std::invalid_argument on a non-finite constant of the window, as em_step. Call inside
+  /// the runtime's ThreadBudget (runtime.threads().run); its point chunks run in a nested
+  /// parallel_for; calls for different windows may run concurrently, each with its own scratch.
+  void step(std::uint32_t w, std::span<const float> constants, EmStatistics& out, std::span<double> scratch) const;
+
+ private:
+  const EmBatch& batch_;
+  std::size_t components_;
+  std::vector<fallback::EmWindowView> views_;
+};
 
 }  // namespace gmmx::rt

@@ -280,6 +280,33 @@ TEST(EmStepCpu, DeterministicWhateverTheThreadCount) {
   EXPECT_EQ(s1.log_likelihood, s2.log_likelihood);
 }
 
+TEST(EmStepCpu, PerWindowStepIsBitIdenticalToTheBatchedLaunch) {
+  // fit_windows on the CPU runs each window's EM loop as one task through rt::EmCpuWindows.
+  const auto ws = test_windows(Eigen::Vector3d(1, 1, 1));
+  const Built b = build(ws);
+  const std::vector<std::uint32_t> active = {0, 1, 2, 3, 4};
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  o.threads = 2;
+  rt::Runtime r(o);
+  rt::EmStatistics batched, per_window;
+  rt::em_step(r, b.batch, b.constants, active, batched);
+  const rt::EmCpuWindows cpu(b.batch);
+  cpu.prepare(per_window);
+  r.threads().run([&] {
+    for (const std::uint32_t w : {4u, 2u, 0u, 3u, 1u}) {
+      std::vector<double> scratch(cpu.scratch_size(w));
+      cpu.step(w, b.constants, per_window, scratch);
+    }
+  });
+  EXPECT_EQ(per_window.component, batched.component);
+  EXPECT_EQ(per_window.log_likelihood, batched.log_likelihood);
+  auto nan_constants = b.constants;
+  nan_constants[3] = std::nanf("");
+  std::vector<double> scratch(cpu.scratch_size(0));
+  EXPECT_THROW(cpu.step(0, nan_constants, per_window, scratch), std::invalid_argument);
+}
+
 TEST(EmStepCpu, RejectsMalformedBatches) {
   rt::RuntimeOptions o;
   o.backend = rt::BackendChoice::Cpu;

@@ -11,6 +11,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Random123/philox.h>
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include "runtime/em_step.h"
@@ -105,23 +106,24 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     }
   };
   update_d2();
+  // Running sums of D^2 in point order, in double. The pick is the first point whose running sum
+  // exceeds u * total: that point has D^2 > 0 (the sum rose there), and a binary search finds it
+  // because the running sums never decrease.
+  std::vector<double> prefix(n);
   while (centres.size() < K) {
     double total = 0.0;
-    for (float v : d2) total += static_cast<double>(v);
+    for (std::size_t i = 0; i < n; ++i) {
+      total += static_cast<double>(d2[i]);
+      prefix[i] = total;
+    }
     const double u = philox_uniform(config.seed, stream, draw++);
     std::size_t pick = n - 1;
     if (!(total > 0.0)) {
       pick = uniform_index(u, n);  // all remaining points coincide with a centre
     } else {
       const double target = u * total;
-      double acc = 0.0;
-      for (std::size_t i = 0; i < n; ++i) {
-        acc += static_cast<double>(d2[i]);
-        if (acc > target && d2[i] > 0.0f) {
-          pick = i;
-          break;
-        }
-      }
+      const auto it = std::upper_bound(prefix.begin(), prefix.end(), target);
+      if (it != prefix.end()) pick = static_cast<std::size_t>(it - prefix.begin());
     }
     add_centre(pick);
     update_d2();
@@ -149,46 +151,78 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     prev = label;
     return changed;
   };
+  // The points of each cluster in point order (a stable counting sort by label): the per-cluster
+  // sums below then run in registers, in the same order as a single pass over the points would
+  // add them.
+  std::vector<std::uint32_t> member(n);
+  std::vector<std::size_t> first(K + 1);
+  auto group = [&] {
+    std::fill(first.begin(), first.end(), 0);
+    for (std::size_t i = 0; i < n; ++i) ++first[label[i] + 1];
+    for (std::size_t k = 0; k < K; ++k) first[k + 1] += first[k];
+    std::vector<std::size_t> next(first.begin(), first.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) member[next[label[i]]++] = static_cast<std::uint32_t>(i);
+  };
+  auto cluster_sum = [&](std::size_t k) {
+    double sx = 0.0, sy = 0.0, sz = 0.0;
+    for (std::size_t j = first[k]; j < first[k + 1]; ++j) {
+      const std::uint32_t i = member[j];
+      sx += static_cast<double>(px[i]);
+      sy += static_cast<double>(py[i]);
+      sz += static_cast<double>(pz[i]);
+    }
+    return Eigen::Vector3d(sx, sy, sz);
+  };
   assign();
   for (int it = 0; it < config.kmeans_iter; ++it) {
-    std::vector<Eigen::Vector3d> sum(K, Eigen::Vector3d::Zero());
-    std::vector<std::size_t> count(K, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-      sum[label[i]] += Eigen::Vector3d(px[i], py[i], pz[i]);
-      ++count[label[i]];
+    group();
+    for (std::size_t k = 0; k < K; ++k) {
+      const std::size_t count = first[k + 1] - first[k];
+      if (count > 0) centres[k] = (cluster_sum(k) / static_cast<double>(count)).cast<float>();
     }
-    for (std::size_t k = 0; k < K; ++k)
-      if (count[k] > 0) centres[k] = (sum[k] / static_cast<double>(count[k])).cast<float>();
     if (!assign()) break;
   }
 
   // Parameters from the hard responsibilities, as scikit-learn's _estimate_gaussian_parameters.
-  Eigen::Vector3d window_mean = Eigen::Vector3d::Zero();
-  for (std::size_t i = 0; i < n; ++i) window_mean += Eigen::Vector3d(px[i], py[i], pz[i]);
-  window_mean /= static_cast<double>(n);
-  Eigen::Matrix3d window_cov = Eigen::Matrix3d::Zero();
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d d = Eigen::Vector3d(px[i], py[i], pz[i]) - window_mean;
-    window_cov += d * d.transpose();
-  }
-  window_cov /= static_cast<double>(n);
-  window_cov.diagonal().array() += config.reg_covar;
-  make_spd(window_cov, std::max(config.reg_covar, 1e-12));
-
+  const double floor = std::max(config.reg_covar, 1e-12);
+  group();
   WindowGmm g;
   g.weights.assign(K, 0.0);
   g.means.assign(K, Eigen::Vector3d::Zero());
   g.covariances.assign(K, Eigen::Matrix3d::Zero());
   std::vector<double> nk(K, kNkEpsilon);
-  for (std::size_t i = 0; i < n; ++i) {
-    nk[label[i]] += 1.0;
-    g.means[label[i]] += Eigen::Vector3d(px[i], py[i], pz[i]);
+  for (std::size_t k = 0; k < K; ++k) {
+    for (std::size_t j = first[k]; j < first[k + 1]; ++j) nk[k] += 1.0;
+    g.means[k] = nk[k] >= 1.0 ? (cluster_sum(k) / nk[k]).eval() : centres[k].cast<double>();
+    const Eigen::Vector3d& mu = g.means[k];
+    double cxx = 0.0, cxy = 0.0, cxz = 0.0, cyy = 0.0, cyz = 0.0, czz = 0.0;
+    for (std::size_t j = first[k]; j < first[k + 1]; ++j) {
+      const std::uint32_t i = member[j];
+      const double dx = static_cast<double>(px[i]) - mu.x();
+      const double dy = static_cast<double>(py[i]) - mu.y();
+      const double dz = static_cast<double>(pz[i]) - mu.z();
+      cxx += dx * dx;
+      cxy += dx * dy;
+      cxz += dx * dz;
+      cyy += dy * dy;
+      cyz += dy * dz;
+      czz += dz * dz;
+    }
+    g.covariances[k] << cxx, cxy, cxz, cxy, cyy, cyz, cxz, cyz, czz;
   }
-  for (std::size_t k = 0; k < K; ++k)
-    g.means[k] = nk[k] >= 1.0 ? (g.means[k] / nk[k]).eval() : centres[k].cast<double>();
-  for (std::size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d d = Eigen::Vector3d(px[i], py[i], pz[i]) - g.means[label[i]];
-    g.covariances[label[i]] += d * d.transpose();
+  // The window's covariance, for clusters left empty (only computed when one is).
+  Eigen::Matrix3d window_cov = Eigen::Matrix3d::Zero();
+  if (std::any_of(nk.begin(), nk.end(), [](double v) { return v < 1.0; })) {
+    Eigen::Vector3d window_mean = Eigen::Vector3d::Zero();
+    for (std::size_t i = 0; i < n; ++i) window_mean += Eigen::Vector3d(px[i], py[i], pz[i]);
+    window_mean /= static_cast<double>(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d d = Eigen::Vector3d(px[i], py[i], pz[i]) - window_mean;
+      window_cov += d * d.transpose();
+    }
+    window_cov /= static_cast<double>(n);
+    window_cov.diagonal().array() += config.reg_covar;
+    make_spd(window_cov, floor);
   }
   double nk_sum = 0.0;
   for (double v : nk) nk_sum += v;
@@ -199,7 +233,7 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     } else {
       g.covariances[k] = window_cov;
     }
-    make_spd(g.covariances[k], std::max(config.reg_covar, 1e-12));
+    make_spd(g.covariances[k], floor);
     g.weights[k] = nk[k] / nk_sum;
   }
   return g;
@@ -256,15 +290,9 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
 
   // The batch: SoA points, one window per input window, centres = float mean of its points.
   rt::EmBatch batch;
-  const std::size_t N = static_cast<std::size_t>(windows.points.cols());
-  batch.x.resize(N);
-  batch.y.resize(N);
-  batch.z.resize(N);
-  for (std::size_t i = 0; i < N; ++i) {
-    batch.x[i] = windows.points(0, static_cast<Eigen::Index>(i));
-    batch.y[i] = windows.points(1, static_cast<Eigen::Index>(i));
-    batch.z[i] = windows.points(2, static_cast<Eigen::Index>(i));
-  }
+  batch.x.assign(windows.points.row(0).begin(), windows.points.row(0).end());  // no zero fill first
+  batch.y.assign(windows.points.row(1).begin(), windows.points.row(1).end());
+  batch.z.assign(windows.points.row(2).begin(), windows.points.row(2).end());
   std::vector<Eigen::Vector3d> centre(W, Eigen::Vector3d::Zero());
   std::uint32_t comp_offset = 0;
   batch.windows.resize(W);
@@ -329,56 +357,94 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
   std::vector<float> constants(std::size_t{comp_offset} * GMMX_EM_CONST_STRIDE, 0.0f);
   // The float means the kernel used: the M-step updates about them (kernels/em_step.h).
   std::vector<Eigen::Vector3d> mean_f(comp_offset);
+  const double floor = std::max(config.reg_covar, 1e-12);
+  // Per-component constants of window w on the host, in double (Cholesky of Sigma; U = L^-T).
+  auto prepare = [&](std::uint32_t w) {
+    const auto& bw = batch.windows[w];
+    float* c = constants.data() + std::size_t{bw.component_offset} * GMMX_EM_CONST_STRIDE;
+    em_constants(params[w], floor, c);
+    for (std::uint32_t k = 0; k < bw.component_count; ++k) {
+      const Eigen::Vector3d& m = params[w].means[k];
+      mean_f[bw.component_offset + k] = Eigen::Vector3d(round_to_float(m.x()), round_to_float(m.y()), round_to_float(m.z()));
+    }
+  };
+  // M-step of window w, Eqs. (2)-(4), and the convergence test of scikit-learn after iteration it.
+  // Returns whether the window keeps running.
+  auto m_step = [&](std::uint32_t w, int it, const rt::EmStatistics& stats) {
+    const auto& bw = batch.windows[w];
+    WindowGmm& g = params[w];
+    const double mean_ll = stats.log_likelihood[w] / static_cast<double>(bw.point_count);
+    double nk_sum = 0.0;
+    for (std::uint32_t k = 0; k < bw.component_count; ++k) {
+      const double* s = stats.component.data() + std::size_t{bw.component_offset + k} * GMMX_EM_STAT_STRIDE;
+      const double s0 = std::max(0.0, s[0]);
+      const double nk = s0 + kNkEpsilon;
+      const Eigen::Vector3d s1(s[1], s[2], s[3]);
+      Eigen::Matrix3d s2;
+      s2 << s[4], s[5], s[6], s[5], s[7], s[8], s[6], s[8], s[9];
+      const Eigen::Vector3d delta = s1 / nk;
+      g.means[k] = mean_f[bw.component_offset + k] * (s0 / nk) + delta;                 // Eq. (2)
+      Eigen::Matrix3d cov = s2 / nk - (2.0 - s0 / nk) * (delta * delta.transpose());      // Eq. (3)
+      cov.diagonal().array() += config.reg_covar;
+      make_spd(cov, floor);
+      g.covariances[k] = cov;
+      g.weights[k] = nk;                                                                  // Eq. (4)
+      nk_sum += nk;
+    }
+    for (auto& wk : g.weights) wk /= nk_sum;
+    fits[w].iterations = it;
+    fits[w].mean_log_likelihood = mean_ll;
+    const double change = mean_ll - prev_ll[w];
+    prev_ll[w] = mean_ll;
+    if (!fixed_iterations && std::abs(change) < config.tol) {
+      fits[w].converged = true;
+      return false;
+    }
+    return true;
+  };
+
   rt::EmStatistics stats;
   rt::ScopedTimer em_timer(&runtime.profiler(), "fit.em");
-  for (int it = 1; it <= config.max_iter && !active.empty(); ++it) {
-    // Per-component constants on the host, in double (Cholesky of Sigma; U = L^-T).
-    for (const std::uint32_t w : active) {
-      const auto& bw = batch.windows[w];
-      float* c = constants.data() + std::size_t{bw.component_offset} * GMMX_EM_CONST_STRIDE;
-      em_constants(params[w], std::max(config.reg_covar, 1e-12), c);
-      for (std::uint32_t k = 0; k < bw.component_count; ++k) {
-        const Eigen::Vector3d& m = params[w].means[k];
-        mean_f[bw.component_offset + k] = Eigen::Vector3d(round_to_float(m.x()), round_to_float(m.y()), round_to_float(m.z()));
-      }
+  if (runtime.backend() == rt::BackendKind::Cpu) {
+    // CPU: each window's whole EM loop is one task (its point chunks a nested parallel_for), so
+    // there is no barrier per iteration and a converged window frees its thread at once. The
+    // statistics are bit-identical to the batched em_step's (rt::EmCpuWindows).
+    const rt::EmCpuWindows cpu(batch);
+    cpu.prepare(stats);
+    // Largest windows first: the tail of the schedule is then short windows.
+    std::stable_sort(active.begin(), active.end(), [&](std::uint32_t a, std::uint32_t b) {
+      const auto& wa = batch.windows[a];
+      const auto& wb = batch.windows[b];
+      return std::uint64_t{wa.point_count} * wa.component_count > std::uint64_t{wb.point_count} * wb.component_count;
+    });
+    // One "em_step" profile sample per fit here (it includes the host M-steps), not per iteration.
+    rt::ScopedTimer step_timer(&runtime.profiler(), "em_step");
+    runtime.threads().run([&] {
+      tbb::parallel_for(
+          tbb::blocked_range<std::size_t>(0, active.size(), 1),
+          [&](const tbb::blocked_range<std::size_t>& range) {
+            for (std::size_t i = range.begin(); i != range.end(); ++i) {
+              const std::uint32_t w = active[i];
+              std::vector<double> scratch(cpu.scratch_size(w));
+              for (int it = 1; it <= config.max_iter; ++it) {
+                prepare(w);
+                cpu.step(w, constants, stats, scratch);
+                if (!m_step(w, it, stats)) break;
+              }
+            }
+          },
+          tbb::simple_partitioner());
+    });
+  } else {
+    for (int it = 1; it <= config.max_iter && !active.empty(); ++it) {
+      for (const std::uint32_t w : active) prepare(w);
+      // E-step and sufficient statistics of all running windows: one launch.
+      rt::em_step(runtime, batch, constants, active, stats);
+      std::vector<std::uint32_t> still;
+      for (const std::uint32_t w : active)
+        if (m_step(w, it, stats)) still.push_back(w);
+      active.swap(still);
     }
-    // E-step and sufficient statistics of all running windows: one launch.
-    rt::em_step(runtime, batch, constants, active, stats);
-    // M-step, Eqs. (2)-(4), and the convergence test of scikit-learn.
-    std::vector<std::uint32_t> still;
-    for (const std::uint32_t w : active) {
-      const auto& bw = batch.windows[w];
-      WindowGmm& g = params[w];
-      const double mean_ll = stats.log_likelihood[w] / static_cast<double>(bw.point_count);
-      double nk_sum = 0.0;
-      for (std::uint32_t k = 0; k < bw.component_count; ++k) {
-        const double* s = stats.component.data() + std::size_t{bw.component_offset + k} * GMMX_EM_STAT_STRIDE;
-        const double s0 = std::max(0.0, s[0]);
-        const double nk = s0 + kNkEpsilon;
-        const Eigen::Vector3d s1(s[1], s[2], s[3]);
-        Eigen::Matrix3d s2;
-        s2 << s[4], s[5], s[6], s[5], s[7], s[8], s[6], s[8], s[9];
-        const Eigen::Vector3d delta = s1 / nk;
-        g.means[k] = mean_f[bw.component_offset + k] * (s0 / nk) + delta;                 // Eq. (2)
-        Eigen::Matrix3d cov = s2 / nk - (2.0 - s0 / nk) * (delta * delta.transpose());      // Eq. (3)
-        cov.diagonal().array() += config.reg_covar;
-        make_spd(cov, std::max(config.reg_covar, 1e-12));
-        g.covariances[k] = cov;
-        g.weights[k] = nk;                                                                  // Eq. (4)
-        nk_sum += nk;
-      }
-      for (auto& wk : g.weights) wk /= nk_sum;
-      fits[w].iterations = it;
-      fits[w].mean_log_likelihood = mean_ll;
-      const double change = mean_ll - prev_ll[w];
-      prev_ll[w] = mean_ll;
-      if (!fixed_iterations && std::abs(change) < config.tol) {
-        fits[w].converged = true;
-      } else {
-        still.push_back(w);
-      }
-    }
-    active.swap(still);
   }
   em_timer.stop();
 

@@ -54,14 +54,8 @@ FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig
   // Occupied windows 0..W-1 and free windows W..2W-1 in one batch: one launch per iteration.
   rt::ScopedTimer t_win(prof, "fit.windows");
   const std::size_t W = static_cast<std::size_t>(config.windows);
-  const WindowedPoints occ = azimuth_windows(split.occupied, config.windows);
-  const WindowedPoints fre = azimuth_windows(split.free, config.windows);
-  WindowedPoints all;
-  all.points.resize(3, occ.points.cols() + fre.points.cols());
-  all.points.leftCols(occ.points.cols()) = occ.points;
-  all.points.rightCols(fre.points.cols()) = fre.points;
-  all.offsets = occ.offsets;
-  for (std::size_t w = 1; w <= W; ++w) all.offsets.push_back(occ.offsets.back() + fre.offsets[w]);
+  const Points* parts[] = {&split.occupied, &split.free};
+  const WindowedPoints all = azimuth_windows(parts, config.windows);
   out.times.windows_s = t_win.stop();
 
   rt::ScopedTimer t_em(prof, "fit.em_all");

@@ -1,6 +1,8 @@
 #include "pipeline/mapping/scan_split.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -32,8 +34,11 @@ SplitScan split_scan(const Frame& frame, const MappingConfig& config) {
   const auto r_max = static_cast<float>(config.r_max_m);
   const auto r_min = static_cast<float>(config.min_range_m);
   const Eigen::Index n = frame.points.cols(), nd = frame.no_return_dirs.cols();
-  std::vector<Eigen::Index> occ, far;
-  occ.reserve(static_cast<std::size_t>(n));
+  // First pass: the class of every return and no-return direction; second pass: the copies, into
+  // matrices of the exact size (no index lists, no intermediate free-point buffer).
+  enum : std::uint8_t { kDrop, kOccupied, kFree };
+  std::vector<std::uint8_t> cls(static_cast<std::size_t>(n + nd), kDrop);
+  Eigen::Index n_occ = 0, n_free = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
     const Eigen::Vector3f p = frame.points.col(i);
     if (!p.allFinite()) {
@@ -45,16 +50,9 @@ SplitScan split_scan(const Frame& frame, const MappingConfig& config) {
       ++out.dropped_zero_range;
       continue;
     }
-    (r < r_max ? occ : far).push_back(i);
-  }
-  out.occupied.resize(3, static_cast<Eigen::Index>(occ.size()));
-  for (std::size_t k = 0; k < occ.size(); ++k) out.occupied.col(static_cast<Eigen::Index>(k)) = frame.points.col(occ[k]);
-  std::vector<Eigen::Vector3f> free;
-  free.reserve(far.size() + static_cast<std::size_t>(nd));
-  // Far returns and no-return beams, in that order: r_max * unit direction (Fig. 3).
-  for (const Eigen::Index i : far) {
-    const Eigen::Vector3d p = frame.points.col(i).cast<double>();
-    free.push_back((p * (config.r_max_m / p.norm())).cast<float>());
+    const bool occupied = r < r_max;
+    cls[static_cast<std::size_t>(i)] = occupied ? kOccupied : kFree;
+    (occupied ? n_occ : n_free) += 1;
   }
   for (Eigen::Index i = 0; i < nd; ++i) {
     const Eigen::Vector3f d = frame.no_return_dirs.col(i);
@@ -62,39 +60,70 @@ SplitScan split_scan(const Frame& frame, const MappingConfig& config) {
       ++out.dropped_non_finite;
       continue;
     }
-    const double len = d.cast<double>().norm();
-    if (!(len > 1e-12)) {
+    if (!(d.cast<double>().norm() > 1e-12)) {
       ++out.dropped_zero_range;
       continue;
     }
-    free.push_back((d.cast<double>() * (config.r_max_m / len)).cast<float>());
+    cls[static_cast<std::size_t>(n + i)] = kFree;
+    ++n_free;
   }
-  out.free.resize(3, static_cast<Eigen::Index>(free.size()));
-  for (std::size_t k = 0; k < free.size(); ++k) out.free.col(static_cast<Eigen::Index>(k)) = free[k];
+  out.occupied.resize(3, n_occ);
+  out.free.resize(3, n_free);
+  Eigen::Index o = 0, f = 0;
+  // Far returns and no-return beams, in that order: r_max * unit direction (Fig. 3).
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const std::uint8_t c = cls[static_cast<std::size_t>(i)];
+    if (c == kOccupied) {
+      out.occupied.col(o++) = frame.points.col(i);
+    } else if (c == kFree) {
+      const Eigen::Vector3d p = frame.points.col(i).cast<double>();
+      out.free.col(f++) = (p * (config.r_max_m / p.norm())).cast<float>();
+    }
+  }
+  for (Eigen::Index i = 0; i < nd; ++i) {
+    if (cls[static_cast<std::size_t>(n + i)] != kFree) continue;
+    const Eigen::Vector3d d = frame.no_return_dirs.col(i).cast<double>();
+    out.free.col(f++) = (d * (config.r_max_m / d.norm())).cast<float>();
+  }
   return out;
 }
 
 WindowedPoints azimuth_windows(const Points& points, int windows) {
+  const Points* parts[] = {&points};
+  return azimuth_windows(parts, windows);
+}
+
+WindowedPoints azimuth_windows(std::span<const Points* const> parts, int windows) {
   if (windows < 1) throw std::invalid_argument("azimuth_windows: windows must be >= 1");
   constexpr std::size_t kSectors = 4096;
-  const std::size_t n = static_cast<std::size_t>(points.cols());
-  std::vector<std::uint16_t> sector(n);
-  std::vector<std::size_t> count(kSectors + 1, 0);
-  for (std::size_t i = 0; i < n; ++i) {
-    const float a = pseudo_azimuth(points(0, static_cast<Eigen::Index>(i)), points(1, static_cast<Eigen::Index>(i)));
-    auto s = static_cast<std::size_t>(a * (static_cast<float>(kSectors) / 4.0f));
-    s = std::min(s, kSectors - 1);
-    sector[i] = static_cast<std::uint16_t>(s);
-    ++count[s + 1];
-  }
-  for (std::size_t s = 0; s < kSectors; ++s) count[s + 1] += count[s];
-  WindowedPoints out;
-  out.points.resize(3, static_cast<Eigen::Index>(n));
-  for (std::size_t i = 0; i < n; ++i)
-    out.points.col(static_cast<Eigen::Index>(count[sector[i]]++)) = points.col(static_cast<Eigen::Index>(i));
   const std::size_t W = static_cast<std::size_t>(windows);
-  out.offsets.resize(W + 1);
-  for (std::size_t w = 0; w <= W; ++w) out.offsets[w] = w * n / W;
+  Eigen::Index total = 0;
+  for (const Points* p : parts) total += p->cols();
+  WindowedPoints out;
+  out.points.resize(3, total);
+  out.offsets.reserve(parts.size() * W + 1);
+  out.offsets.push_back(0);
+  std::vector<std::uint16_t> sector;
+  std::vector<std::size_t> count(kSectors + 1);
+  std::size_t base = 0;
+  for (const Points* part : parts) {
+    const Points& points = *part;
+    const std::size_t n = static_cast<std::size_t>(points.cols());
+    sector.resize(n);
+    std::fill(count.begin(), count.end(), base);
+    for (std::size_t i = 0; i < n; ++i) {
+      const float a = pseudo_azimuth(points(0, static_cast<Eigen::Index>(i)), points(1, static_cast<Eigen::Index>(i)));
+      auto s = static_cast<std::size_t>(a * (static_cast<float>(kSectors) / 4.0f));
+      s = std::min(s, kSectors - 1);
+      sector[i] = static_cast<std::uint16_t>(s);
+      ++count[s + 1];
+    }
+    for (std::size_t s = 0; s < kSectors; ++s) count[s + 1] += count[s] - base;
+    for (std::size_t i = 0; i < n; ++i)
+      out.points.col(static_cast<Eigen::Index>(count[sector[i]]++)) = points.col(static_cast<Eigen::Index>(i));
+    for (std::size_t w = 1; w <= W; ++w) out.offsets.push_back(base + w * n / W);
+    base += n;
+  }
   return out;
 }
 

@@ -2,6 +2,7 @@
 // The occupied/free split of Fig. 3 and the azimuth windows of Section IV-A.
 
 #include <cstddef>
+#include <span>
 
 #include "pipeline/mapping/em_fit.h"
 #include "pipeline/mapping/mapping_config.h"
@@ -26,5 +27,9 @@ SplitScan split_scan(const Frame& frame, const MappingConfig& config);
 /// them into `windows` runs of consecutive points of (nearly) equal count: window w holds sorted
 /// points [w N / W, (w + 1) N / W). Fewer points than windows leaves some windows empty.
 WindowedPoints azimuth_windows(const Points& points, int windows);
+
+/// azimuth_windows of several point sets into one WindowedPoints: the W windows of *parts[0], then
+/// the W windows of *parts[1], ... (fit_scan's batch of occupied and free windows, with no copy).
+WindowedPoints azimuth_windows(std::span<const Points* const> parts, int windows);
 
 }  // namespace gmmx::mapping
