@@ -321,32 +321,30 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
     }
   }
 
-  // Initial parameters, window-local (relative to the centre).
+  // Initial parameters, window-local (relative to the centre); fits[w].initial in the points' frame.
   std::vector<WindowGmm> params(W);
-  {
-    rt::ScopedTimer timer(&runtime.profiler(), "fit.init");
-    runtime.threads().run([&] {
-      tbb::parallel_for(std::size_t{0}, W, [&](std::size_t w) {
-        const auto& bw = batch.windows[w];
-        if (bw.point_count == 0) return;
-        if (init) {
-          params[w] = (*init)[w];
-          for (auto& m : params[w].means) m -= centre[w];
-          return;
-        }
-        Points local(3, bw.point_count);
-        for (std::uint32_t i = 0; i < bw.point_count; ++i)
-          local.col(i) = (windows.points.col(bw.point_offset + i).cast<double>() - centre[w]).cast<float>();
-        params[w] = initialise_kmeanspp(local, static_cast<int>(bw.component_count), config, w);
-      });
-    });
-  }
-
   std::vector<WindowFit> fits(W);
-  for (std::size_t w = 0; w < W; ++w) {
+  auto initialise = [&](std::size_t w) {
+    const auto& bw = batch.windows[w];
+    if (bw.point_count == 0) return;
+    if (init) {
+      params[w] = (*init)[w];
+      for (auto& m : params[w].means) m -= centre[w];
+    } else {
+      Points local(3, bw.point_count);
+      for (std::uint32_t i = 0; i < bw.point_count; ++i)
+        local.col(i) = (windows.points.col(bw.point_offset + i).cast<double>() - centre[w]).cast<float>();
+      params[w] = initialise_kmeanspp(local, static_cast<int>(bw.component_count), config, w);
+    }
     fits[w].initial = params[w];
     for (auto& m : fits[w].initial.means) m += centre[w];
+  };
+  const bool cpu_tasks = runtime.backend() == rt::BackendKind::Cpu;
+  if (!cpu_tasks) {
+    rt::ScopedTimer timer(&runtime.profiler(), "fit.init");
+    runtime.threads().run([&] { tbb::parallel_for(std::size_t{0}, W, initialise); });
   }
+
   std::vector<std::uint32_t> active;
   std::vector<double> prev_ll(W, -std::numeric_limits<double>::infinity());
   for (std::size_t w = 0; w < W; ++w) {
@@ -405,10 +403,10 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
 
   rt::EmStatistics stats;
   rt::ScopedTimer em_timer(&runtime.profiler(), "fit.em");
-  if (runtime.backend() == rt::BackendKind::Cpu) {
-    // CPU: each window's whole EM loop is one task (its point chunks a nested parallel_for), so
-    // there is no barrier per iteration and a converged window frees its thread at once. The
-    // statistics are bit-identical to the batched em_step's (rt::EmCpuWindows).
+  if (cpu_tasks) {
+    // CPU: each window's initialisation and whole EM loop is one task (its point chunks a nested
+    // parallel_for), so there is no barrier per iteration and a converged window frees its thread
+    // at once. The statistics are bit-identical to the batched em_step's (rt::EmCpuWindows).
     const rt::EmCpuWindows cpu(batch);
     cpu.prepare(stats);
     // Largest windows first: the tail of the schedule is then short windows.
@@ -417,7 +415,8 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
       const auto& wb = batch.windows[b];
       return std::uint64_t{wa.point_count} * wa.component_count > std::uint64_t{wb.point_count} * wb.component_count;
     });
-    // One "em_step" profile sample per fit here (it includes the host M-steps), not per iteration.
+    // One "em_step" profile sample per fit here (it includes the k-means++ initialisations and the
+    // host M-steps; there is no separate "fit.init" on the CPU), not one per iteration.
     rt::ScopedTimer step_timer(&runtime.profiler(), "em_step");
     runtime.threads().run([&] {
       tbb::parallel_for(
@@ -425,6 +424,7 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
           [&](const tbb::blocked_range<std::size_t>& range) {
             for (std::size_t i = range.begin(); i != range.end(); ++i) {
               const std::uint32_t w = active[i];
+              initialise(w);
               std::vector<double> scratch(cpu.scratch_size(w));
               for (int it = 1; it <= config.max_iter; ++it) {
                 prepare(w);
