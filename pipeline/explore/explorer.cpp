@@ -172,6 +172,7 @@ struct Explorer::State {
   double t = 0.0;
   double last_metrics_t = -1.0;
   int stuck_rounds = 0;
+  MetricsSample last_plan;  ///< the frontier fields of the last planning round
   bool in_collision = false;
   bool done = false;
   Eigen::Vector3d last_position = Eigen::Vector3d::Zero();
@@ -274,24 +275,37 @@ struct Explorer::State {
     m.bytes_raw = ledger.total_bytes("raw");
     m.keyframes = map.size();
     m.components = map.component_count();
+    m.frontier_cells = last_plan.frontier_cells;
+    m.global_frontier_cells = last_plan.global_frontier_cells;
+    m.frontiers_given_up = last_plan.frontiers_given_up;
+    m.global_frontier = last_plan.global_frontier;
     last_metrics_t = t;
     if (recorder) recorder->metrics(m);
     if (progress && *progress) (*progress)(Progress{t, cfg.duration_s, m.entropy_nats, m.explored_m3, m.bytes_sent});
   }
 
-  void plan() {
-    rt::ScopedTimer timer(&runtime.profiler(), "plan");
-    const planner::State st = trajectory.at(t - trajectory_t0);
-    const planner::PlanResult result = planner.plan(local.view(), world.bounds, st);
+  /// Adopts a planning round's result from t0 on; `current` is the state it replaces there.
+  void adopt(const planner::PlanResult& result, double t0, const planner::State& current) {
     trajectory = result.trajectory;
-    trajectory_t0 = t;
+    trajectory_t0 = t0;
     ++summary.plans;
+    if (result.global_frontier) ++summary.plans_global_frontier;
+    last_plan.frontier_cells = result.frontier_cells;
+    last_plan.global_frontier_cells = result.global_frontier_cells;
+    last_plan.frontiers_given_up = result.frontiers_given_up;
+    last_plan.global_frontier = result.global_frontier ? 1 : 0;
     if (result.stopped) {
       ++summary.plans_stopped;
-      if (st.velocity.norm() < kRestSpeedMps) ++stuck_rounds;
+      if (current.velocity.norm() < kRestSpeedMps) ++stuck_rounds;
     } else {
       stuck_rounds = 0;
     }
+  }
+
+  void plan() {
+    rt::ScopedTimer timer(&runtime.profiler(), "plan");
+    const planner::State st = trajectory.at(t - trajectory_t0);
+    adopt(planner.plan(local.view(), world.bounds, st), t, st);
   }
 
   /// Moves the vehicle to time t, scans, updates the metrics grid, the map and the local grid, and
@@ -479,15 +493,7 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
             pending.reset();
           } else if (s.t + 1e-9 >= pending->start_t) {
             const planner::State st = s.trajectory.at(s.t - s.trajectory_t0);
-            s.trajectory = pending->result.trajectory;
-            s.trajectory_t0 = pending->start_t;
-            ++s.summary.plans;
-            if (pending->result.stopped) {
-              ++s.summary.plans_stopped;
-              if (st.velocity.norm() < kRestSpeedMps) ++s.stuck_rounds;
-            } else {
-              s.stuck_rounds = 0;
-            }
+            s.adopt(pending->result, pending->start_t, st);
             pending.reset();
             s.check_stuck();
           }

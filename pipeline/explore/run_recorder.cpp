@@ -22,6 +22,7 @@ nlohmann::json to_json(const RunSummary& s) {
                         {"keyframes", s.keyframes},
                         {"plans", s.plans},
                         {"plans_stopped", s.plans_stopped},
+                        {"plans_global_frontier", s.plans_global_frontier},
                         {"plans_late", s.plans_late},
                         {"frames", s.frames},
                         {"frames_dropped", s.frames_dropped},
@@ -47,7 +48,8 @@ RunRecorder::RunRecorder(const std::string& out_dir) : dir_(out_dir) {
   trajectory_ = open_or_throw(std::filesystem::path(out_dir) / "trajectory.csv");
   metrics_ = open_or_throw(std::filesystem::path(out_dir) / "metrics.csv");
   trajectory_ << "t,x,y,z,yaw,vx,vy,vz,clearance_m\n";
-  metrics_ << "t,entropy_nats,explored_m3,bytes_sent,bytes_raw,keyframes,components\n";
+  metrics_ << "t,entropy_nats,explored_m3,bytes_sent,bytes_raw,keyframes,components,frontier_cells,global_frontier_cells,"
+              "frontiers_given_up,global_frontier\n";
 }
 
 void RunRecorder::trajectory(const TrajectorySample& s) {
@@ -57,7 +59,8 @@ void RunRecorder::trajectory(const TrajectorySample& s) {
 
 void RunRecorder::metrics(const MetricsSample& s) {
   metrics_ << s.t << ',' << s.entropy_nats << ',' << s.explored_m3 << ',' << s.bytes_sent << ',' << s.bytes_raw << ','
-           << s.keyframes << ',' << s.components << '\n';
+           << s.keyframes << ',' << s.components << ',' << s.frontier_cells << ',' << s.global_frontier_cells << ','
+           << s.frontiers_given_up << ',' << s.global_frontier << '\n';
   metrics_.flush();
   trajectory_.flush();
 }

@@ -31,6 +31,12 @@ struct MetricsSample {
   std::uint64_t bytes_raw = 0;
   std::uint64_t keyframes = 0;
   std::uint64_t components = 0;
+  // The last planning round: local-grid frontier cells, the global memory's live and given-up
+  // frontier cells, and whether d(x) came from the memory (planner::PlanResult).
+  std::uint64_t frontier_cells = 0;
+  std::uint64_t global_frontier_cells = 0;
+  std::uint64_t frontiers_given_up = 0;
+  int global_frontier = 0;
 };
 
 struct RunSummary {
@@ -49,7 +55,8 @@ struct RunSummary {
   double distance_travelled_m = 0.0;
   std::uint64_t keyframes = 0;
   std::uint64_t plans = 0;
-  std::uint64_t plans_stopped = 0;    ///< planning rounds with no feasible action
+  std::uint64_t plans_stopped = 0;          ///< planning rounds with no feasible action
+  std::uint64_t plans_global_frontier = 0;  ///< rounds whose d(x) came from the global frontier memory
   std::uint64_t plans_late = 0;       ///< real-time mode: plans discarded because they finished too late
   std::uint64_t frames = 0;           ///< sensor frames mapped
   std::uint64_t frames_dropped = 0;   ///< real-time mode: frames dropped because mapping overran

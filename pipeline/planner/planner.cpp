@@ -24,6 +24,11 @@ void PlannerConfig::validate() const {
     fail("path_step_cells must be in (0, 1] so that no cell is skipped");
   if (!std::isfinite(beam_half_fov_rad) || beam_half_fov_rad < 0.0 || beam_half_fov_rad >= 1.5707963)
     fail("beam_half_fov_rad must be in [0, pi/2)");
+  global_frontiers.validate();
+  if (!std::isfinite(travel_margin_m) || travel_margin_m < 0.0 || travel_margin_m > 1000.0)
+    fail("travel_margin_m must be in [0, 1000]");
+  if (!std::isfinite(travel_margin_z_m) || travel_margin_z_m < 0.0 || travel_margin_z_m > 1000.0)
+    fail("travel_margin_z_m must be in [0, 1000]");
 }
 
 namespace {
@@ -82,7 +87,15 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& c, doub
   return min_clearance - margin;  // guaranteed clearance to cell centres: >= collision_radius_m unless escaping
 }
 
-Planner::Planner(rt::Runtime& runtime, PlannerConfig config) : runtime_(runtime), config_(std::move(config)) {
+Planner::Planner(rt::Runtime& runtime, PlannerConfig config)
+    : runtime_(runtime), config_(std::move(config)), memory_([this] {
+        // The memory must cover wherever the vehicle may fly.
+        config_.validate();
+        FrontierMemoryConfig m = config_.global_frontiers;
+        m.margin_m = std::max(m.margin_m, config_.travel_margin_m);
+        m.margin_z_m = std::max(m.margin_z_m, config_.travel_margin_z_m);
+        return m;
+      }()) {
   config_.validate();
   beams_ = rt::lidar_beam_subset(config_.beam_elevations, config_.beam_azimuths,
                                  static_cast<float>(config_.beam_half_fov_rad));
@@ -102,11 +115,23 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     rt::ScopedTimer t(profiler, "planner.frontiers");
     frontier_mask(grid, bounds, budget, frontiers_);
   }
+  const bool use_memory = config_.global_frontiers.mode != GlobalFrontierMode::Off;
+  if (use_memory) {
+    rt::ScopedTimer t(profiler, "planner.frontier_memory");
+    memory_.update(grid, bounds);
+    memory_.note_position(start.position.cast<float>());
+    memory_.drop_given_up(grid.spec, frontiers_);
+    result.global_frontier_cells = memory_.frontier_count();
+    result.frontiers_given_up = memory_.given_up_count();
+  }
   result.frontier_cells = static_cast<std::size_t>(std::count(frontiers_.begin(), frontiers_.end(), std::uint8_t{1}));
   {
     rt::ScopedTimer t(profiler, "planner.primitives");
     result.candidates = build_action_space(start, config_.primitives);
   }
+  const Eigen::Vector3f margin(static_cast<float>(config_.travel_margin_m), static_cast<float>(config_.travel_margin_m),
+                               static_cast<float>(config_.travel_margin_z_m));
+  const Box travel{bounds.min - margin, bounds.max + margin};
   const std::size_t n = result.candidates.size();
   result.scores.resize(n);
   std::vector<std::size_t> feasible;
@@ -119,7 +144,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
       s.index = c.index;
       s.action = c.action;
       s.min_clearance_m = safety_clearance(obstacles_, c, config_.collision_radius_m, config_.path_step_cells,
-                                           config_.keep_inside_bounds ? &bounds : nullptr);
+                                           config_.keep_inside_bounds ? &travel : nullptr);
       s.feasible = s.min_clearance_m >= 0.0;  // Alg. 1 line 5
       if (s.feasible) feasible.push_back(i);
     }
@@ -154,7 +179,24 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
       const MotionPrimitive& p = result.candidates[i].primitive;
       queries.push_back(p.derivative(0, p.duration_s()).head<3>().cast<float>());
     }
-    d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
+    // Fallback: local frontiers first, the memory's when the start reaches none. Always: the
+    // memory's geodesic field first, the local one when no remembered frontier is reachable.
+    auto local_field = [&] { return site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget); };
+    const GlobalFrontierMode mode = config_.global_frontiers.mode;
+    if (mode == GlobalFrontierMode::Always) {
+      d_frontier = memory_.distance_at(queries);
+      result.global_frontier = true;
+      if (!std::isfinite(d_frontier[0])) {
+        d_frontier = local_field();
+        result.global_frontier = false;
+      }
+    } else {
+      d_frontier = local_field();
+      if (use_memory && !std::isfinite(d_frontier[0])) {
+        d_frontier = memory_.distance_at(queries);
+        result.global_frontier = true;
+      }
+    }
   }
   result.start_frontier_distance_m = d_frontier[0];
   const double d0 = result.start_frontier_distance_m;

@@ -10,6 +10,7 @@
 
 #include "pipeline/map/grid_view.h"
 #include "pipeline/planner/distance_field.h"
+#include "pipeline/planner/frontier_memory.h"
 #include "pipeline/planner/motion_primitive.h"
 #include "pipeline/types.h"
 #include "runtime/csqmi.h"
@@ -50,7 +51,20 @@ struct PlannerConfig {
   int beam_azimuths = 60;             ///< ... times 60 azimuths (every 6 deg): 480 beams, 1/60 of a sweep, enough to resolve a 0.2 m cell at 2 m
   double beam_half_fov_rad = 0.2617993877991494;  ///< +-15 deg, the VLP-16's vertical field of view
   double path_step_cells = 0.5;       ///< path samples at most this many cells apart (<= 1: no cell is skipped)
-  bool keep_inside_bounds = false;    ///< also require the paths to stay inside the exploration bounds
+  /// Also require the paths to stay inside the exploration bounds grown by travel_margin_m (x, y)
+  /// and travel_margin_z_m (z). On by default, margins 0: a world larger than its bounds otherwise
+  /// draws the vehicle out toward unknown space that counts for nothing in the mission, and a mesh
+  /// that is not watertight lets it leave the cave altogether. The SubT cave's shell is open: from
+  /// subt-west's starts a flood fill at 0.4 m reaches 851 m^3 (starts 0, 1) and 570 m^3 (start 2) of
+  /// interior inside the bounds, but 40,875 m^3, mostly outside the shell, within 10 m of them;
+  /// earlier runs without the constraint spent most of their time outside the cave.
+  bool keep_inside_bounds = true;
+  double travel_margin_m = 0.0;
+  double travel_margin_z_m = 0.0;
+  /// Global frontier memory (gmmx's extension; pipeline/planner/frontier_memory.h): by default d(x)
+  /// falls back to the geodesic distance to the nearest frontier of the whole region when the local
+  /// grid has none, and frontiers the vehicle cannot clear are given up.
+  FrontierMemoryConfig global_frontiers;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;
@@ -77,7 +91,10 @@ struct PlanResult {
   std::vector<Candidate> candidates;
   std::vector<CandidateScore> scores;  ///< one per candidate, same order
   double start_frontier_distance_m = kInfiniteDistance;
-  std::size_t frontier_cells = 0;
+  std::size_t frontier_cells = 0;         ///< local-grid frontier cells (after dropping given-up ones)
+  bool global_frontier = false;           ///< d(x) came from the global frontier memory
+  std::size_t global_frontier_cells = 0;  ///< live frontier cells of the memory (0 when it is off)
+  std::size_t frontiers_given_up = 0;     ///< coarse frontier cells the memory has given up so far
 };
 
 /// Algorithm 1 line 5. The path (the primitive over [0, T]) and the stopping path (the primitive
@@ -108,6 +125,7 @@ class Planner {
   /// distance field itself is site_distance(grid, frontiers(), metric)).
   const DistanceField& obstacle_field() const { return obstacles_; }
   const std::vector<std::uint8_t>& frontiers() const { return frontiers_; }
+  const FrontierMemory& frontier_memory() const { return memory_; }
 
  private:
   rt::Runtime& runtime_;
@@ -116,6 +134,7 @@ class Planner {
   DistanceField obstacles_;
   std::vector<std::uint8_t> obstacle_sites_;
   std::vector<std::uint8_t> frontiers_;
+  FrontierMemory memory_;
 };
 
 }  // namespace gmmx::planner

@@ -64,6 +64,7 @@ struct ExploreArgs {
   std::size_t cloud_points = 1000000;
   std::string non_keyframes = "raw";
   std::string frontier = "";
+  std::string global_frontiers = "always";
 };
 
 /// The script directory: beside the source tree the binary was built from, or GMMX_SCRIPTS_DIR.
@@ -142,6 +143,11 @@ const Command kExplore{
           ->capture_default_str();
       sub.add_option("--frontier", args->frontier, "frontier distance metric: euclidean or geodesic (default: the planner's)")
           ->check(CLI::IsMember({"euclidean", "geodesic"}));
+      sub.add_option("--global-frontiers", args->global_frontiers,
+                     "global frontier memory: off (the paper's local frontiers only), fallback (when the local grid has "
+                     "none) or always")
+          ->check(CLI::IsMember({"off", "fallback", "always"}))
+          ->capture_default_str();
       return [args, &globals] {
         rt::Runtime runtime(globals.runtime_options());
         const sim::World world = sim::load_world(args->world, args->seed);
@@ -168,6 +174,9 @@ const Command kExplore{
                                                                : explore::NonKeyframeInsert::Raw;
         if (args->frontier == "euclidean") config.planner.frontier_metric = planner::FrontierMetric::Euclidean;
         if (args->frontier == "geodesic") config.planner.frontier_metric = planner::FrontierMetric::Geodesic;
+        config.planner.global_frontiers.mode = args->global_frontiers == "off"      ? planner::GlobalFrontierMode::Off
+                                               : args->global_frontiers == "always" ? planner::GlobalFrontierMode::Always
+                                                                                    : planner::GlobalFrontierMode::Fallback;
 
         explore::Explorer explorer(runtime, world, start, config);
         RunRecorder recorder(args->out);

@@ -1,0 +1,251 @@
+#include "pipeline/planner/frontier_memory.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+namespace gmmx::planner {
+
+void FrontierMemoryConfig::validate() const {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("FrontierMemoryConfig: " + what); };
+  if (!(std::isfinite(resolution_m) && resolution_m > 0.0)) fail("resolution_m must be positive and finite");
+  if (!(std::isfinite(give_up_radius_m) && give_up_radius_m >= 0.0)) fail("give_up_radius_m must be finite and >= 0");
+  if (give_up_rounds < 1 || give_up_rounds > 60000) fail("give_up_rounds must be in [1, 60000]");
+  if (!(std::isfinite(wall_cost_factor) && wall_cost_factor >= 1.0)) fail("wall_cost_factor must be finite and >= 1");
+  if (!(std::isfinite(margin_m) && margin_m >= 0.0 && margin_m <= 100.0)) fail("margin_m must be in [0, 100]");
+  if (!(std::isfinite(margin_z_m) && margin_z_m >= 0.0 && margin_z_m <= 100.0)) fail("margin_z_m must be in [0, 100]");
+}
+
+FrontierMemory::FrontierMemory(FrontierMemoryConfig config) : config_(config) { config_.validate(); }
+
+void FrontierMemory::reset(const Box& bounds) {
+  if (!bounds.min.allFinite() || !bounds.max.allFinite() || bounds.empty())
+    throw std::invalid_argument("FrontierMemory::reset: bounds must be finite and non-empty");
+  const auto res = static_cast<float>(config_.resolution_m);
+  const Eigen::Vector3f margin(static_cast<float>(config_.margin_m), static_cast<float>(config_.margin_m),
+                               static_cast<float>(config_.margin_z_m));
+  const Box region{bounds.min - margin, bounds.max + margin};
+  const Eigen::Vector3f cells = (region.size() / res).array().ceil();
+  if ((cells.array() > 4096.0f).any() || cells.prod() > 6.4e7f)
+    throw std::invalid_argument("FrontierMemory::reset: the bounds need more than 64 M cells at " +
+                                std::to_string(config_.resolution_m) + " m");
+  bounds_ = bounds;
+  spec_.origin = region.min;
+  spec_.resolution_m = res;
+  spec_.dims = cells.cast<int>().cwiseMax(1);
+  state_.assign(spec_.cell_count(), kUnknown);
+  near_rounds_.assign(spec_.cell_count(), 0);
+  given_up_.assign(spec_.cell_count(), 0);
+  near_wall_.assign(spec_.cell_count(), 0);
+  given_up_count_ = 0;
+  frontiers_.clear();
+}
+
+void FrontierMemory::update(const GridView& local, const Box& bounds) {
+  if (!initialised() || (bounds.min - bounds_.min).norm() > 0.0f || (bounds.max - bounds_.max).norm() > 0.0f) reset(bounds);
+  if (local.log_odds == nullptr || local.observed == nullptr || (local.spec.dims.array() <= 0).any())
+    throw std::invalid_argument("FrontierMemory::update: invalid local grid view");
+  const GridSpec& ls = local.spec;
+  if (!(ls.resolution_m > 0.0f) || ls.resolution_m * 32.0f < spec_.resolution_m)
+    throw std::invalid_argument("FrontierMemory::update: the local grid's cells must be at least 1/32 of the coarse cell");
+  // Coarse cells that the local grid overlaps, as a sub-box [lo, hi) of the coarse grid.
+  const Eigen::Vector3i lo = spec_.cell_of(ls.center_of(0, 0, 0)).cwiseMax(0);
+  const Eigen::Vector3i hi =
+      (spec_.cell_of(ls.center_of(ls.dims.x() - 1, ls.dims.y() - 1, ls.dims.z() - 1)) + Eigen::Vector3i::Ones())
+          .cwiseMin(spec_.dims);
+  if ((hi.array() <= lo.array()).any()) {
+    find_frontiers();
+    return;
+  }
+  const Eigen::Vector3i sub = hi - lo;
+  const std::size_t sub_cells = static_cast<std::size_t>(sub.x()) * static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(sub.z());
+  std::vector<std::uint16_t> free_count(sub_cells, 0), occupied_count(sub_cells, 0);
+  const float thr = local.occupied_threshold_log_odds;
+  for (int z = 0; z < ls.dims.z(); ++z)
+    for (int y = 0; y < ls.dims.y(); ++y)
+      for (int x = 0; x < ls.dims.x(); ++x) {
+        const std::size_t i = ls.linear(x, y, z);
+        if (local.observed[i] == 0) continue;
+        const Eigen::Vector3i c = spec_.cell_of(ls.center_of(x, y, z)) - lo;
+        if ((c.array() < 0).any() || (c.array() >= sub.array()).any()) continue;  // outside the region
+        const std::size_t j = static_cast<std::size_t>(c.x()) +
+                              static_cast<std::size_t>(sub.x()) * (static_cast<std::size_t>(c.y()) + static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(c.z()));
+        // NaN counts as occupied: never fly into it. A coarse cell holds at most
+        // ceil(coarse / local resolution)^3 < 2^16 local cells (checked above).
+        if (local.log_odds[i] <= thr)
+          ++free_count[j];
+        else
+          ++occupied_count[j];
+      }
+  for (int z = 0; z < sub.z(); ++z)
+    for (int y = 0; y < sub.y(); ++y)
+      for (int x = 0; x < sub.x(); ++x) {
+        const std::size_t j = static_cast<std::size_t>(x) +
+                              static_cast<std::size_t>(sub.x()) * (static_cast<std::size_t>(y) + static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(z));
+        const int nf = free_count[j], no = occupied_count[j];
+        if (nf + no == 0) continue;
+        state_[spec_.linear(lo.x() + x, lo.y() + y, lo.z() + z)] = no == 0 ? kFree : nf >= no ? kMixed : kOccupied;
+      }
+  update_walls(lo, hi);
+  find_frontiers();
+}
+
+void FrontierMemory::update_walls(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi) {
+  const Eigen::Vector3i a = (lo - Eigen::Vector3i::Ones()).cwiseMax(0);
+  const Eigen::Vector3i b = (hi + Eigen::Vector3i::Ones()).cwiseMin(spec_.dims);
+  for (int z = a.z(); z < b.z(); ++z)
+    for (int y = a.y(); y < b.y(); ++y)
+      for (int x = a.x(); x < b.x(); ++x) {
+        std::uint8_t wall = 0;
+        for (int dz = -1; dz <= 1 && !wall; ++dz)
+          for (int dy = -1; dy <= 1 && !wall; ++dy)
+            for (int dx = -1; dx <= 1 && !wall; ++dx)
+              if (spec_.in_bounds(x + dx, y + dy, z + dz) && state_[spec_.linear(x + dx, y + dy, z + dz)] >= kOccupied)
+                wall = 1;
+        near_wall_[spec_.linear(x, y, z)] = wall;
+      }
+}
+
+void FrontierMemory::find_frontiers() {
+  frontiers_.clear();
+  const int nx = spec_.dims.x(), ny = spec_.dims.y(), nz = spec_.dims.z();
+  // Frontier cells and their unknown neighbours both have their centres inside the bounds: the
+  // margin around them is for paths only.
+  auto inside = [&](int x, int y, int z) {
+    return spec_.in_bounds(x, y, z) && (config_.frontiers_in_margin || bounds_.contains(spec_.center_of(x, y, z)));
+  };
+  auto unknown = [&](int x, int y, int z) { return inside(x, y, z) && state_[spec_.linear(x, y, z)] == kUnknown; };
+  for (int z = 0; z < nz; ++z)
+    for (int y = 0; y < ny; ++y)
+      for (int x = 0; x < nx; ++x) {
+        const std::size_t i = spec_.linear(x, y, z);
+        if (state_[i] != kFree || given_up_[i] || !inside(x, y, z)) continue;
+        if (unknown(x - 1, y, z) || unknown(x + 1, y, z) || unknown(x, y - 1, z) || unknown(x, y + 1, z) ||
+            (!config_.horizontal_only && (unknown(x, y, z - 1) || unknown(x, y, z + 1))))
+          frontiers_.push_back(i);
+      }
+}
+
+void FrontierMemory::note_position(const Eigen::Vector3f& position) {
+  if (!initialised() || !position.allFinite()) return;
+  const auto r = static_cast<float>(config_.give_up_radius_m);
+  const Eigen::Vector3i lo = spec_.cell_of(position - Eigen::Vector3f::Constant(r)).cwiseMax(0);
+  const Eigen::Vector3i hi = spec_.cell_of(position + Eigen::Vector3f::Constant(r)).cwiseMin(spec_.dims - Eigen::Vector3i::Ones());
+  bool changed = false;
+  for (int z = lo.z(); z <= hi.z(); ++z)
+    for (int y = lo.y(); y <= hi.y(); ++y)
+      for (int x = lo.x(); x <= hi.x(); ++x) {
+        const std::size_t i = spec_.linear(x, y, z);
+        if (given_up_[i] || (spec_.center_of(x, y, z) - position).norm() > r) continue;
+        if (!std::binary_search(frontiers_.begin(), frontiers_.end(), i)) continue;
+        if (++near_rounds_[i] >= config_.give_up_rounds) {
+          given_up_[i] = 1;
+          ++given_up_count_;
+          changed = true;
+        }
+      }
+  if (changed) std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
+}
+
+void FrontierMemory::drop_given_up(const GridSpec& local, std::vector<std::uint8_t>& mask) const {
+  if (!initialised() || given_up_count_ == 0) return;
+  if (mask.size() != local.cell_count()) throw std::invalid_argument("FrontierMemory::drop_given_up: mask size differs from the grid");
+  for (int z = 0; z < local.dims.z(); ++z)
+    for (int y = 0; y < local.dims.y(); ++y)
+      for (int x = 0; x < local.dims.x(); ++x) {
+        const std::size_t i = local.linear(x, y, z);
+        if (!mask[i]) continue;
+        const Eigen::Vector3i c = spec_.cell_of(local.center_of(x, y, z));
+        if (spec_.in_bounds(c.x(), c.y(), c.z()) && given_up_[spec_.linear(c.x(), c.y(), c.z())]) mask[i] = 0;
+      }
+}
+
+std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f>& queries) const {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  std::vector<float> out(queries.size(), kInf);
+  if (!initialised() || frontiers_.empty() || queries.empty()) return out;
+  const std::size_t n = spec_.cell_count();
+  auto free_cell = [&](std::size_t i) { return state_[i] == kFree || state_[i] == kMixed; };
+  auto coords = [&](std::size_t i) {
+    const auto nx = static_cast<std::size_t>(spec_.dims.x()), ny = static_cast<std::size_t>(spec_.dims.y());
+    return Eigen::Vector3i(static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny)));
+  };
+  // Per query: the passable cells it may start from (its own, else its passable 26-neighbours) and the
+  // distance from the point's cell to each.
+  const double res = spec_.resolution_m;
+  const double step[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
+  std::vector<std::vector<std::pair<std::size_t, double>>> starts(queries.size());
+  std::vector<std::size_t> targets;
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    if (!queries[q].allFinite()) continue;
+    const Eigen::Vector3i c = spec_.cell_of(queries[q]);
+    if (!spec_.in_bounds(c.x(), c.y(), c.z())) continue;
+    const std::size_t i = spec_.linear(c.x(), c.y(), c.z());
+    if (free_cell(i)) {
+      starts[q].emplace_back(i, 0.0);
+    } else {
+      for (int dz = -1; dz <= 1; ++dz)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
+            if (order == 0 || !spec_.in_bounds(c.x() + dx, c.y() + dy, c.z() + dz)) continue;
+            const std::size_t j = spec_.linear(c.x() + dx, c.y() + dy, c.z() + dz);
+            if (free_cell(j)) starts[q].emplace_back(j, step[order]);
+          }
+    }
+    for (const auto& s : starts[q]) targets.push_back(s.first);
+  }
+  if (targets.empty()) return out;
+  std::sort(targets.begin(), targets.end());
+  targets.erase(std::unique(targets.begin(), targets.end()), targets.end());
+
+  // Dijkstra from the live frontiers through Free cells, stopped once every target is settled.
+  // dist_ persists between calls (all +inf between them): only the cells reached are reset after.
+  std::vector<double>& dist = dist_;
+  if (dist.size() != n) dist.assign(n, std::numeric_limits<double>::infinity());
+  std::vector<std::size_t>& touched = touched_;
+  touched.clear();
+  using Item = std::pair<double, std::size_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> heap;
+  for (std::size_t f : frontiers_) {
+    dist[f] = 0.0;
+    touched.push_back(f);
+    heap.emplace(0.0, f);
+  }
+  std::size_t unsettled = targets.size();
+  while (!heap.empty()) {
+    const auto [d, i] = heap.top();
+    heap.pop();
+    if (d > dist[i]) continue;
+    if (std::binary_search(targets.begin(), targets.end(), i) && --unsettled == 0) break;
+    const Eigen::Vector3i c = coords(i);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
+          const Eigen::Vector3i cn(c.x() + dx, c.y() + dy, c.z() + dz);
+          if (order == 0 || !spec_.in_bounds(cn.x(), cn.y(), cn.z())) continue;
+          const std::size_t j = spec_.linear(cn.x(), cn.y(), cn.z());
+          if (!free_cell(j)) continue;
+          const double nd = d + step[order] * (near_wall_[j] ? config_.wall_cost_factor : 1.0);
+          if (nd < dist[j]) {
+            if (std::isinf(dist[j])) touched.push_back(j);
+            dist[j] = nd;
+            heap.emplace(nd, j);
+          }
+        }
+  }
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    double best = std::numeric_limits<double>::infinity();
+    for (const auto& [cell, offset] : starts[q]) best = std::min(best, dist[cell] + offset);
+    out[q] = static_cast<float>(best);
+  }
+  for (std::size_t i : touched) dist[i] = std::numeric_limits<double>::infinity();
+  return out;
+}
+
+}  // namespace gmmx::planner

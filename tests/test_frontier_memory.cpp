@@ -1,0 +1,322 @@
+// The global frontier memory (pipeline/planner/frontier_memory.h): the coarse fold of the local grid,
+// the frontier set, the geodesic distance and the give-up rule against brute-force references, and
+// the planner following a remembered frontier once its local grid has none.
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include <Random123/philox.h>
+#include <gtest/gtest.h>
+
+#include "pipeline/planner/frontier_memory.h"
+#include "pipeline/planner/planner.h"
+#include "runtime/runtime.h"
+#include "support/test_grid.h"
+
+namespace gmmx::planner {
+namespace {
+
+std::uint32_t philox_u32(std::uint32_t seed, std::uint32_t i) {
+  r123::Philox4x32 gen;
+  return gen({{i, 0, 0, 0}}, {{seed, 0}})[0];
+}
+
+/// A local grid of random classes (unknown 40%, free 45%, occupied 15%) not aligned with the coarse
+/// cells (callers keep its cell centres 0.05 m off the coarse faces, away from rounding ties).
+TestGrid random_grid(std::uint32_t seed, const Eigen::Vector3f& origin) {
+  TestGrid g({30, 25, 20}, origin, 0.2f);
+  for (std::size_t i = 0; i < g.spec.cell_count(); ++i) {
+    const std::uint32_t u = philox_u32(seed, static_cast<std::uint32_t>(i)) % 100;
+    g.set(i, u < 40 ? CellClass::Unknown : u < 85 ? CellClass::Free : CellClass::Occupied);
+  }
+  return g;
+}
+
+const Box kBounds{{-5.0f, -4.0f, -2.0f}, {5.0f, 4.0f, 2.4f}};
+
+/// The coarse state a fold of `g` gives coarse cell (x, y, z) of `spec`, by explicit containment:
+/// -1 when no observed local cell centre lies in it.
+int brute_state(const TestGrid& g, const GridSpec& spec, int x, int y, int z) {
+  const Eigen::Vector3f lo = spec.origin + spec.resolution_m * Eigen::Vector3f(float(x), float(y), float(z));
+  const Eigen::Vector3f hi = lo + Eigen::Vector3f::Constant(spec.resolution_m);
+  int nf = 0, no = 0;
+  for (int k = 0; k < g.spec.dims.z(); ++k)
+    for (int j = 0; j < g.spec.dims.y(); ++j)
+      for (int i = 0; i < g.spec.dims.x(); ++i) {
+        const Eigen::Vector3f c = g.spec.center_of(i, j, k);
+        if (!((c.array() >= lo.array()).all() && (c.array() < hi.array()).all())) continue;
+        const std::size_t l = g.spec.linear(i, j, k);
+        if (!g.observed[l]) continue;
+        if (g.log_odds[l] > 0.0f)
+          ++no;
+        else
+          ++nf;
+      }
+  if (nf + no == 0) return -1;
+  return no == 0 ? FrontierMemory::kFree : nf >= no ? FrontierMemory::kMixed : FrontierMemory::kOccupied;
+}
+
+TEST(FrontierMemory, FoldMatchesBruteForceAndNewerObservationsOverwrite) {
+  FrontierMemory m;
+  const TestGrid a = random_grid(1, {-3.95f, -2.75f, -1.35f});
+  m.update(a.view(), kBounds);
+  const GridSpec& s = m.spec();
+  ASSERT_EQ(s.dims, Eigen::Vector3i(35, 30, 11));  // the bounds plus the default 2 m horizontal margin, at 0.4 m
+  std::vector<std::uint8_t> expect(s.cell_count(), FrontierMemory::kUnknown);
+  std::size_t known = 0;
+  for (int z = 0; z < s.dims.z(); ++z)
+    for (int y = 0; y < s.dims.y(); ++y)
+      for (int x = 0; x < s.dims.x(); ++x) {
+        const int b = brute_state(a, s, x, y, z);
+        if (b >= 0) {
+          expect[s.linear(x, y, z)] = static_cast<std::uint8_t>(b);
+          ++known;
+        }
+      }
+  EXPECT_GT(known, 500u);
+  EXPECT_EQ(m.states(), expect);
+
+  // A second grid, overlapping the first: cells it observes take its classes, the rest keep theirs.
+  const TestGrid b = random_grid(2, {-2.15f, -3.35f, -0.95f});
+  m.update(b.view(), kBounds);
+  for (int z = 0; z < s.dims.z(); ++z)
+    for (int y = 0; y < s.dims.y(); ++y)
+      for (int x = 0; x < s.dims.x(); ++x) {
+        const int nb = brute_state(b, s, x, y, z);
+        if (nb >= 0) expect[s.linear(x, y, z)] = static_cast<std::uint8_t>(nb);
+      }
+  EXPECT_EQ(m.states(), expect);
+}
+
+TEST(FrontierMemory, FrontiersAreFreeCellsWithAnUnknownFaceNeighbourBothInsideTheBounds) {
+  for (const bool horizontal_only : {true, false}) {
+  FrontierMemoryConfig cfg;
+  cfg.horizontal_only = horizontal_only;
+  FrontierMemory m(cfg);
+  const TestGrid a = random_grid(3, {-4.5f, -3.5f, -1.5f});
+  m.update(a.view(), kBounds);
+  const GridSpec& s = m.spec();
+  const auto& st = m.states();
+  std::vector<std::size_t> expect;
+  for (int z = 0; z < s.dims.z(); ++z)
+    for (int y = 0; y < s.dims.y(); ++y)
+      for (int x = 0; x < s.dims.x(); ++x) {
+        if (st[s.linear(x, y, z)] != FrontierMemory::kFree || !kBounds.contains(s.center_of(x, y, z))) continue;
+        bool frontier = false;
+        const int d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+        for (const auto& o : d) {
+          if (horizontal_only && o[2] != 0) continue;
+          const int nx = x + o[0], ny = y + o[1], nz = z + o[2];
+          if (nx < 0 || ny < 0 || nz < 0 || nx >= s.dims.x() || ny >= s.dims.y() || nz >= s.dims.z()) continue;
+          frontier = frontier || (st[s.linear(nx, ny, nz)] == FrontierMemory::kUnknown && kBounds.contains(s.center_of(nx, ny, nz)));
+        }
+        if (frontier) expect.push_back(s.linear(x, y, z));
+      }
+  EXPECT_GT(expect.size(), 50u);
+  EXPECT_EQ(m.frontiers(), expect) << "horizontal_only " << horizontal_only;
+  }
+}
+
+bool passable(std::uint8_t s) { return s == FrontierMemory::kFree || s == FrontierMemory::kMixed; }
+
+/// Reference geodesic distance: Bellman-Ford relaxation to a fixed point over the same graph.
+std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor) {
+  const GridSpec& s = m.spec();
+  const auto& st = m.states();
+  const std::size_t n = s.cell_count();
+  auto wall = [&](int x, int y, int z) {
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx)
+          if (s.in_bounds(x + dx, y + dy, z + dz) && st[s.linear(x + dx, y + dy, z + dz)] != FrontierMemory::kUnknown &&
+              !(st[s.linear(x + dx, y + dy, z + dz)] == FrontierMemory::kFree))
+            return true;
+    return false;
+  };
+  std::vector<double> d(n, std::numeric_limits<double>::infinity());
+  for (std::size_t f : m.frontiers()) d[f] = 0.0;
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (int z = 0; z < s.dims.z(); ++z)
+      for (int y = 0; y < s.dims.y(); ++y)
+        for (int x = 0; x < s.dims.x(); ++x) {
+          const std::size_t i = s.linear(x, y, z);
+          if (!passable(st[i])) continue;
+          const double into = wall(x, y, z) ? wall_factor : 1.0;
+          for (int dz = -1; dz <= 1; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                if ((dx | dy | dz) == 0 || !s.in_bounds(x + dx, y + dy, z + dz)) continue;
+                const double from = d[s.linear(x + dx, y + dy, z + dz)];
+                const double c = from + into * double(s.resolution_m) * std::sqrt(double(dx * dx + dy * dy + dz * dz));
+                if (c < d[i] - 1e-12) {
+                  d[i] = c;
+                  changed = true;
+                }
+              }
+        }
+  }
+  return d;
+}
+
+TEST(FrontierMemory, GeodesicDistanceMatchesBruteForceRelaxation) {
+  for (const double factor : {1.0, 3.0}) {
+    FrontierMemoryConfig cfg;
+    cfg.wall_cost_factor = factor;
+    FrontierMemory m(cfg);
+    const TestGrid a = random_grid(4, {-4.9f, -3.9f, -1.9f});
+    m.update(a.view(), kBounds);
+    const GridSpec& s = m.spec();
+    const std::vector<double> ref = brute_distance(m, factor);
+    std::vector<Eigen::Vector3f> queries;
+    std::vector<double> expect;
+    const double res = s.resolution_m;
+    const double step[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
+    for (std::uint32_t q = 0; q < 60; ++q) {
+      const float u = float(philox_u32(10, 3 * q) % 10000) / 10000.0f;
+      const float v = float(philox_u32(10, 3 * q + 1) % 10000) / 10000.0f;
+      const float w = float(philox_u32(10, 3 * q + 2) % 10000) / 10000.0f;
+      const Eigen::Vector3f p = kBounds.min + (kBounds.max - kBounds.min).cwiseProduct(Eigen::Vector3f(u, v, w));
+      queries.push_back(p);
+      const Eigen::Vector3i c = s.cell_of(p);
+      const std::size_t i = s.linear(c.x(), c.y(), c.z());
+      double e = std::numeric_limits<double>::infinity();
+      if (passable(m.states()[i])) {
+        e = ref[i];
+      } else {  // the best passable 26-neighbour plus the step to it
+        for (int dz = -1; dz <= 1; ++dz)
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
+              if (order == 0 || !s.in_bounds(c.x() + dx, c.y() + dy, c.z() + dz)) continue;
+              const std::size_t j = s.linear(c.x() + dx, c.y() + dy, c.z() + dz);
+              if (passable(m.states()[j])) e = std::min(e, ref[j] + step[order]);
+            }
+      }
+      expect.push_back(e);
+    }
+    queries.push_back({100.0f, 0.0f, 0.0f});  // outside the region
+    expect.push_back(std::numeric_limits<double>::infinity());
+    const std::vector<float> got = m.distance_at(queries);
+    ASSERT_EQ(got.size(), expect.size());
+    int finite = 0;
+    for (std::size_t q = 0; q < got.size(); ++q) {
+      if (std::isinf(expect[q])) {
+        EXPECT_TRUE(std::isinf(got[q])) << "query " << q;
+      } else {
+        ++finite;
+        EXPECT_NEAR(got[q], expect[q], 1e-4 * (1.0 + expect[q])) << "query " << q << " factor " << factor;
+      }
+    }
+    EXPECT_GT(finite, 20);
+  }
+}
+
+TEST(FrontierMemory, FrontiersTheVehicleStaysNearAreGivenUpAndDroppedFromTheLocalMask) {
+  FrontierMemoryConfig cfg;
+  cfg.give_up_rounds = 3;
+  cfg.give_up_radius_m = 1.0;
+  FrontierMemory m(cfg);
+  const TestGrid a = random_grid(5, {-4.0f, -3.0f, -1.5f});
+  m.update(a.view(), kBounds);
+  const Eigen::Vector3f p(1.8f, 0.2f, 0.3f);  // by the grid's +x face: frontiers toward the unseen space beyond
+  std::vector<std::size_t> near;
+  for (std::size_t f : m.frontiers()) {
+    const GridSpec& s = m.spec();
+    const Eigen::Vector3i c(int(f % std::size_t(s.dims.x())), int((f / std::size_t(s.dims.x())) % std::size_t(s.dims.y())),
+                            int(f / (std::size_t(s.dims.x()) * std::size_t(s.dims.y()))));
+    if ((s.center_of(c.x(), c.y(), c.z()) - p).norm() <= 1.0f) near.push_back(f);
+  }
+  ASSERT_FALSE(near.empty());
+  const std::size_t before = m.frontier_count();
+  m.note_position(p);
+  m.note_position(p);
+  EXPECT_EQ(m.frontier_count(), before);
+  EXPECT_EQ(m.given_up_count(), 0u);
+  m.note_position(p);
+  EXPECT_EQ(m.given_up_count(), near.size());
+  EXPECT_EQ(m.frontier_count(), before - near.size());
+  for (std::size_t f : near) EXPECT_FALSE(std::binary_search(m.frontiers().begin(), m.frontiers().end(), f));
+  // A refold does not bring them back.
+  m.update(a.view(), kBounds);
+  EXPECT_EQ(m.frontier_count(), before - near.size());
+
+  // Local frontier cells inside given-up coarse cells are dropped, the others kept.
+  std::vector<std::uint8_t> mask(a.spec.cell_count(), 1);
+  m.drop_given_up(a.spec, mask);
+  const GridSpec& s = m.spec();
+  for (int z = 0; z < a.spec.dims.z(); ++z)
+    for (int y = 0; y < a.spec.dims.y(); ++y)
+      for (int x = 0; x < a.spec.dims.x(); ++x) {
+        const Eigen::Vector3i c = s.cell_of(a.spec.center_of(x, y, z));
+        const bool dead = s.in_bounds(c.x(), c.y(), c.z()) &&
+                          std::find(near.begin(), near.end(), s.linear(c.x(), c.y(), c.z())) != near.end();
+        EXPECT_EQ(mask[a.spec.linear(x, y, z)], dead ? 0 : 1);
+      }
+}
+
+TEST(FrontierMemory, RejectsBadConfigurationAndBounds) {
+  FrontierMemoryConfig c;
+  c.resolution_m = 0.0;
+  EXPECT_THROW(FrontierMemory{c}, std::invalid_argument);
+  c = {};
+  c.wall_cost_factor = 0.5;
+  EXPECT_THROW(FrontierMemory{c}, std::invalid_argument);
+  c = {};
+  c.give_up_rounds = 0;
+  EXPECT_THROW(FrontierMemory{c}, std::invalid_argument);
+  FrontierMemory m;
+  EXPECT_THROW(m.reset(Box{{0, 0, 0}, {0, 1, 1}}), std::invalid_argument);
+  EXPECT_THROW(m.reset(Box{{0, 0, 0}, {std::numeric_limits<float>::infinity(), 1, 1}}), std::invalid_argument);
+  EXPECT_THROW(m.reset(Box{{0, 0, 0}, {1e4f, 1e4f, 1e4f}}), std::invalid_argument);
+  EXPECT_TRUE(m.distance_at({{0, 0, 0}}).size() == 1 && std::isinf(m.distance_at({{0, 0, 0}})[0]));
+}
+
+/// A T-junction: a known corridor along x (a dead end both ways) and a branch toward +y. An earlier
+/// round saw the branch's far end, open toward unexplored space; the current local grid holds the
+/// junction only, with no frontier in it.
+TEST(FrontierMemory, PlannerFollowsARememberedFrontierWhenTheLocalGridHasNone) {
+  const Box bounds{{-8.0f, -8.0f, -2.0f}, {8.0f, 30.0f, 2.0f}};
+  // The branch seen earlier: x in [-1.2, 1.2), y in [6, 18) free, walls around; beyond y = 18 the
+  // memory has never seen anything.
+  TestGrid far({40, 60, 20}, {-4.0f, 6.0f, -2.0f}, 0.2f);
+  far.fill(CellClass::Occupied);
+  far.paint({-1.2f, 6.0f, -1.0f}, {1.2f, 18.0f, 1.0f}, CellClass::Free);
+  // Now: the junction, everything known.
+  TestGrid here({80, 80, 20}, {-8.0f, -8.0f, -2.0f}, 0.2f);
+  here.fill(CellClass::Occupied);
+  here.paint({-6.0f, -1.2f, -1.0f}, {6.0f, 1.2f, 1.0f}, CellClass::Free);
+  here.paint({-1.2f, -1.2f, -1.0f}, {1.2f, 8.0f, 1.0f}, CellClass::Free);
+
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  o.threads = 2;
+  rt::Runtime runtime(o);
+  const State start = State::hover(Eigen::Vector3d(0.0, 0.0, 0.0), 0.0);  // facing +x, along the dead end
+  for (const GlobalFrontierMode mode : {GlobalFrontierMode::Off, GlobalFrontierMode::Fallback}) {
+    PlannerConfig cfg;
+    cfg.global_frontiers.mode = mode;
+    Planner planner(runtime, cfg);
+    planner.plan(far.view(), bounds, State::hover(Eigen::Vector3d(0.0, 12.0, 0.0), M_PI / 2));
+    const PlanResult r = planner.plan(here.view(), bounds, start);
+    EXPECT_EQ(r.frontier_cells, 0u);
+    ASSERT_GE(r.chosen, 0);
+    const auto& chosen = r.scores[static_cast<std::size_t>(r.chosen)];
+    const Eigen::Vector3d end = r.trajectory.derivative(0, r.trajectory.duration_s()).head<3>();
+    if (mode == GlobalFrontierMode::Off) {
+      EXPECT_FALSE(r.global_frontier);
+      EXPECT_EQ(r.global_frontier_cells, 0u);
+      for (const auto& s : r.scores) EXPECT_EQ(s.frontier_reward_m, 0.0);
+    } else {
+      EXPECT_TRUE(r.global_frontier);
+      EXPECT_GT(r.global_frontier_cells, 0u);
+      EXPECT_TRUE(std::isfinite(r.start_frontier_distance_m));
+      EXPECT_NEAR(r.start_frontier_distance_m, 18.0, 1.5);  // up the branch to its open end
+      EXPECT_GT(chosen.frontier_reward_m, 0.3);
+      EXPECT_GT(end.y(), 0.3) << "turns into the branch";
+    }
+  }
+}
+
+}  // namespace
+}  // namespace gmmx::planner
