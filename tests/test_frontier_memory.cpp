@@ -255,6 +255,38 @@ TEST(FrontierMemory, FrontiersTheVehicleStaysNearAreGivenUpAndDroppedFromTheLoca
       }
 }
 
+TEST(FrontierMemory, StallRuleGivesUpTheFrontierTheVehicleMakesNoProgressToward) {
+  FrontierMemoryConfig cfg;
+  cfg.stall_rounds = 4;
+  cfg.stall_progress_m = 0.5;
+  cfg.give_up_radius_m = 1.0;
+  FrontierMemory m(cfg);
+  const TestGrid a = random_grid(6, {-4.0f, -3.0f, -1.5f});
+  m.update(a.view(), kBounds);
+  const std::size_t before = m.frontier_count();
+  const Eigen::Vector3f p(0.1f, 0.2f, 0.3f);
+  // Progress: the distance falls by more than stall_progress_m every round, nothing is given up.
+  for (int r = 0; r < 10; ++r) m.note_progress(20.0 - r);
+  EXPECT_EQ(m.given_up_count(), 0u);
+  // The real distance from p, unchanged round after round: given up on the stall_rounds-th
+  // non-improving round after the first (which sets the reference).
+  const float d = m.distance_at({p})[0];
+  ASSERT_TRUE(std::isfinite(d));
+  m.note_progress(1e9);  // a new reference is only set by a finite distance ...
+  m.note_progress(std::numeric_limits<double>::infinity());  // ... +inf resets the count
+  for (int r = 0; r < 4; ++r) {
+    m.distance_at({p});
+    m.note_progress(d);
+    EXPECT_EQ(m.given_up_count(), 0u) << "round " << r;
+  }
+  m.distance_at({p});
+  m.note_progress(d);
+  ASSERT_GT(m.given_up_count(), 0u);
+  EXPECT_EQ(m.frontier_count(), before - m.given_up_count());
+  // No frontier is nearer than before (one as near may remain: equidistant ones elsewhere).
+  EXPECT_GE(m.distance_at({p})[0], d);
+}
+
 TEST(FrontierMemory, RejectsBadConfigurationAndBounds) {
   FrontierMemoryConfig c;
   c.resolution_m = 0.0;
@@ -264,6 +296,9 @@ TEST(FrontierMemory, RejectsBadConfigurationAndBounds) {
   EXPECT_THROW(FrontierMemory{c}, std::invalid_argument);
   c = {};
   c.give_up_rounds = 0;
+  EXPECT_THROW(FrontierMemory{c}, std::invalid_argument);
+  c = {};
+  c.stall_rounds = 0;
   EXPECT_THROW(FrontierMemory{c}, std::invalid_argument);
   FrontierMemory m;
   EXPECT_THROW(m.reset(Box{{0, 0, 0}, {0, 1, 1}}), std::invalid_argument);

@@ -15,6 +15,8 @@ void FrontierMemoryConfig::validate() const {
   if (!(std::isfinite(resolution_m) && resolution_m > 0.0)) fail("resolution_m must be positive and finite");
   if (!(std::isfinite(give_up_radius_m) && give_up_radius_m >= 0.0)) fail("give_up_radius_m must be finite and >= 0");
   if (give_up_rounds < 1 || give_up_rounds > 60000) fail("give_up_rounds must be in [1, 60000]");
+  if (stall_rounds < 1) fail("stall_rounds must be >= 1");
+  if (!(std::isfinite(stall_progress_m) && stall_progress_m >= 0.0)) fail("stall_progress_m must be finite and >= 0");
   if (!(std::isfinite(wall_cost_factor) && wall_cost_factor >= 1.0)) fail("wall_cost_factor must be finite and >= 1");
   if (!(std::isfinite(margin_m) && margin_m >= 0.0 && margin_m <= 100.0)) fail("margin_m must be in [0, 100]");
   if (!(std::isfinite(margin_z_m) && margin_z_m >= 0.0 && margin_z_m <= 100.0)) fail("margin_z_m must be in [0, 100]");
@@ -43,6 +45,11 @@ void FrontierMemory::reset(const Box& bounds) {
   near_wall_.assign(spec_.cell_count(), 0);
   given_up_count_ = 0;
   frontiers_.clear();
+  dist_.clear();
+  source_.clear();
+  nearest_ = SIZE_MAX;
+  best_distance_m_ = std::numeric_limits<double>::infinity();
+  stalled_rounds_ = 0;
 }
 
 void FrontierMemory::update(const GridView& local, const Box& bounds) {
@@ -151,6 +158,41 @@ void FrontierMemory::note_position(const Eigen::Vector3f& position) {
   if (changed) std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
 }
 
+void FrontierMemory::give_up_around(std::size_t cell) {
+  const auto nx = static_cast<std::size_t>(spec_.dims.x()), ny = static_cast<std::size_t>(spec_.dims.y());
+  const Eigen::Vector3f c = spec_.center_of(static_cast<int>(cell % nx), static_cast<int>((cell / nx) % ny),
+                                            static_cast<int>(cell / (nx * ny)));
+  const auto r = static_cast<float>(config_.give_up_radius_m);
+  for (std::size_t f : frontiers_) {
+    const Eigen::Vector3f p = spec_.center_of(static_cast<int>(f % nx), static_cast<int>((f / nx) % ny),
+                                              static_cast<int>(f / (nx * ny)));
+    if (f == cell || (p - c).norm() <= r) {
+      given_up_[f] = 1;
+      ++given_up_count_;
+    }
+  }
+  std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
+}
+
+void FrontierMemory::note_progress(double distance_m) {
+  if (!initialised()) return;
+  if (!std::isfinite(distance_m) || nearest_ == SIZE_MAX) {
+    best_distance_m_ = std::numeric_limits<double>::infinity();
+    stalled_rounds_ = 0;
+    return;
+  }
+  if (distance_m < best_distance_m_ - config_.stall_progress_m || !std::isfinite(best_distance_m_)) {
+    best_distance_m_ = distance_m;
+    stalled_rounds_ = 0;
+    return;
+  }
+  if (++stalled_rounds_ >= config_.stall_rounds) {
+    give_up_around(nearest_);
+    best_distance_m_ = std::numeric_limits<double>::infinity();
+    stalled_rounds_ = 0;
+  }
+}
+
 void FrontierMemory::drop_given_up(const GridSpec& local, std::vector<std::uint8_t>& mask) const {
   if (!initialised() || given_up_count_ == 0) return;
   if (mask.size() != local.cell_count()) throw std::invalid_argument("FrontierMemory::drop_given_up: mask size differs from the grid");
@@ -167,6 +209,7 @@ void FrontierMemory::drop_given_up(const GridSpec& local, std::vector<std::uint8
 std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f>& queries) const {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   std::vector<float> out(queries.size(), kInf);
+  nearest_ = SIZE_MAX;
   if (!initialised() || frontiers_.empty() || queries.empty()) return out;
   const std::size_t n = spec_.cell_count();
   auto free_cell = [&](std::size_t i) { return state_[i] == kFree || state_[i] == kMixed; };
@@ -207,12 +250,14 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
   // dist_ persists between calls (all +inf between them): only the cells reached are reset after.
   std::vector<double>& dist = dist_;
   if (dist.size() != n) dist.assign(n, std::numeric_limits<double>::infinity());
+  if (source_.size() != n) source_.assign(n, 0);
   std::vector<std::size_t>& touched = touched_;
   touched.clear();
   using Item = std::pair<double, std::size_t>;
   std::priority_queue<Item, std::vector<Item>, std::greater<>> heap;
   for (std::size_t f : frontiers_) {
     dist[f] = 0.0;
+    source_[f] = static_cast<std::uint32_t>(f);
     touched.push_back(f);
     heap.emplace(0.0, f);
   }
@@ -235,13 +280,20 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
           if (nd < dist[j]) {
             if (std::isinf(dist[j])) touched.push_back(j);
             dist[j] = nd;
+            source_[j] = source_[i];
             heap.emplace(nd, j);
           }
         }
   }
+  nearest_ = SIZE_MAX;
   for (std::size_t q = 0; q < queries.size(); ++q) {
     double best = std::numeric_limits<double>::infinity();
-    for (const auto& [cell, offset] : starts[q]) best = std::min(best, dist[cell] + offset);
+    for (const auto& [cell, offset] : starts[q]) {
+      if (dist[cell] + offset < best) {
+        best = dist[cell] + offset;
+        if (q == 0) nearest_ = source_[cell];
+      }
+    }
     out[q] = static_cast<float>(best);
   }
   for (std::size_t i : touched) dist[i] = std::numeric_limits<double>::infinity();

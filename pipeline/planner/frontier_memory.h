@@ -23,6 +23,7 @@
 // cannot improve.
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -44,6 +45,12 @@ struct FrontierMemoryConfig {
   double resolution_m = 0.4;      ///< coarse cell edge
   double give_up_radius_m = 3.0;  ///< a frontier this close to the vehicle ...
   int give_up_rounds = 5;         ///< ... for this many planning rounds (1 s each by default) is given up
+  /// Stall rule: when the distance to the nearest frontier has not fallen by stall_progress_m for
+  /// stall_rounds rounds (the frontier is unreachable for the vehicle though the coarse cells connect:
+  /// a gap narrower than its safety volume), the frontier cells within give_up_radius_m of the one it
+  /// was heading for are given up.
+  int stall_rounds = 20;
+  double stall_progress_m = 0.5;
   /// Dijkstra edge cost factor into a Mixed cell or a cell with an Occupied or Mixed 26-neighbour:
   /// paths keep to the middle of passages, where the safety check lets the vehicle fly, without
   /// closing narrow ones.
@@ -83,6 +90,9 @@ class FrontierMemory {
   void update(const GridView& local, const Box& bounds);
   /// Give-up accounting for one planning round with the vehicle at `position`.
   void note_position(const Eigen::Vector3f& position);
+  /// Stall accounting for one planning round whose start was `distance_m` from the nearest frontier
+  /// (the first query of the last distance_at call; +inf: none reachable).
+  void note_progress(double distance_m);
 
   /// Geodesic distance (m) from each query point to the nearest live frontier through Free and Mixed
   /// coarse cells (26-connected, wall_cost_factor near walls); +inf where none is reachable or the
@@ -113,7 +123,13 @@ class FrontierMemory {
   std::vector<std::uint8_t> near_wall_;  ///< Mixed, or an Occupied or Mixed cell among the 26 neighbours
   std::size_t given_up_count_ = 0;
   std::vector<std::size_t> frontiers_;
+  void give_up_around(std::size_t cell);
+
   mutable std::vector<double> dist_;          ///< distance_at's scratch, all +inf between calls
+  mutable std::vector<std::uint32_t> source_;  ///< the frontier each reached cell's distance comes from
+  mutable std::size_t nearest_ = SIZE_MAX;     ///< the frontier nearest to the last call's first query
+  double best_distance_m_ = std::numeric_limits<double>::infinity();
+  int stalled_rounds_ = 0;
   mutable std::vector<std::size_t> touched_;  ///< the cells it set
 };
 

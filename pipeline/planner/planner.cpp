@@ -186,6 +186,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     if (mode == GlobalFrontierMode::Always) {
       d_frontier = memory_.distance_at(queries);
       result.global_frontier = true;
+      memory_.note_progress(d_frontier[0]);
       if (!std::isfinite(d_frontier[0])) {
         d_frontier = local_field();
         result.global_frontier = false;
@@ -195,6 +196,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
       if (use_memory && !std::isfinite(d_frontier[0])) {
         d_frontier = memory_.distance_at(queries);
         result.global_frontier = true;
+        memory_.note_progress(d_frontier[0]);
       }
     }
   }
