@@ -12,6 +12,7 @@
 #include <tbb/parallel_for.h>
 
 #include "kernels/em_step.h"
+#include "kernels/gmm_sample.h"
 
 namespace gmmx::fallback {
 namespace {
@@ -46,32 +47,9 @@ inline float exp_nonpositive(float x) {
   return y * std::bit_cast<float>((n + 127) << 23);
 }
 
-/// log(x) for finite x >= 1 (the sum of max-shifted exponentials), vectorisable. Cephes logf:
-/// mantissa in [sqrt(1/2), sqrt(2)), degree-9 polynomial; within 2 ulp.
-inline float log_ge1(float x) {
-  const int bits = std::bit_cast<int>(x);
-  int e = ((bits >> 23) & 0xff) - 127;
-  float m = std::bit_cast<float>((bits & 0x007fffff) | 0x3f800000);
-  const bool big = m > 1.41421356237f;
-  m = big ? 0.5f * m : m;
-  e = big ? e + 1 : e;
-  const float f = m - 1.0f;
-  const float z = f * f;
-  float y = 7.0376836292e-2f;
-  y = y * f - 1.1514610310e-1f;
-  y = y * f + 1.1676998740e-1f;
-  y = y * f - 1.2420140846e-1f;
-  y = y * f + 1.4249322787e-1f;
-  y = y * f - 1.6668057665e-1f;
-  y = y * f + 2.0000714765e-1f;
-  y = y * f - 2.4999993993e-1f;
-  y = y * f + 3.3333331174e-1f;
-  y = y * f * z;
-  const float fe = static_cast<float>(e);
-  y = y - fe * 2.12194440e-4f;
-  y = y - 0.5f * z;
-  return f + y + fe * 0.693359375f;
-}
+/// log(x) for finite x >= 1 (the sum of max-shifted exponentials), vectorisable: Cephes logf, the
+/// sampling kernel's (kernels/gmm_sample.h; within 2 ulp for positive normal floats).
+inline float log_ge1(float x) { return gmmx_sample_log(x); }
 
 struct Chunk {
   std::uint32_t window;
