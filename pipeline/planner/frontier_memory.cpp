@@ -1,6 +1,7 @@
 #include "pipeline/planner/frontier_memory.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <queue>
@@ -72,15 +73,30 @@ void FrontierMemory::update(const GridView& local, const Box& bounds) {
   const std::size_t sub_cells = static_cast<std::size_t>(sub.x()) * static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(sub.z());
   std::vector<std::uint16_t> free_count(sub_cells, 0), occupied_count(sub_cells, 0);
   const float thr = local.occupied_threshold_log_odds;
-  for (int z = 0; z < ls.dims.z(); ++z)
-    for (int y = 0; y < ls.dims.y(); ++y)
+  // The sub-box coordinate of each local row, column and layer (-1: outside the region); the same
+  // cell_of(center_of(...)) as per cell, once per axis.
+  std::array<std::vector<int>, 3> axis;
+  for (int a = 0; a < 3; ++a) {
+    axis[a].resize(static_cast<std::size_t>(ls.dims[a]));
+    for (int k = 0; k < ls.dims[a]; ++k) {
+      Eigen::Vector3i at = Eigen::Vector3i::Zero();
+      at[a] = k;
+      const int c = spec_.cell_of(ls.center_of(at.x(), at.y(), at.z()))[a] - lo[a];
+      axis[a][static_cast<std::size_t>(k)] = c >= 0 && c < sub[a] ? c : -1;
+    }
+  }
+  for (int z = 0; z < ls.dims.z(); ++z) {
+    const int cz = axis[2][static_cast<std::size_t>(z)];
+    if (cz < 0) continue;
+    for (int y = 0; y < ls.dims.y(); ++y) {
+      const int cy = axis[1][static_cast<std::size_t>(y)];
+      if (cy < 0) continue;
+      const std::size_t row = static_cast<std::size_t>(sub.x()) * (static_cast<std::size_t>(cy) + static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(cz));
       for (int x = 0; x < ls.dims.x(); ++x) {
         const std::size_t i = ls.linear(x, y, z);
-        if (local.observed[i] == 0) continue;
-        const Eigen::Vector3i c = spec_.cell_of(ls.center_of(x, y, z)) - lo;
-        if ((c.array() < 0).any() || (c.array() >= sub.array()).any()) continue;  // outside the region
-        const std::size_t j = static_cast<std::size_t>(c.x()) +
-                              static_cast<std::size_t>(sub.x()) * (static_cast<std::size_t>(c.y()) + static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(c.z()));
+        const int cx = axis[0][static_cast<std::size_t>(x)];
+        if (local.observed[i] == 0 || cx < 0) continue;
+        const std::size_t j = row + static_cast<std::size_t>(cx);
         // NaN counts as occupied: never fly into it. A coarse cell holds at most
         // ceil(coarse / local resolution)^3 < 2^16 local cells (checked above).
         if (local.log_odds[i] <= thr)
@@ -88,6 +104,8 @@ void FrontierMemory::update(const GridView& local, const Box& bounds) {
         else
           ++occupied_count[j];
       }
+    }
+  }
   for (int z = 0; z < sub.z(); ++z)
     for (int y = 0; y < sub.y(); ++y)
       for (int x = 0; x < sub.x(); ++x) {
