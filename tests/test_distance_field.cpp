@@ -11,6 +11,7 @@
 
 #include "pipeline/planner/distance_field.h"
 #include "reference/planner_reference.h"
+#include "support/test_grid.h"
 #include "support/test_support.h"
 
 namespace gmmx::planner {
@@ -141,36 +142,21 @@ TEST(DistanceTransform, RejectsBadInput) {
   EXPECT_THROW(squared_distance_transform(nullptr, {2, 2, 2}, out.data(), budget), std::invalid_argument);
 }
 
-/// A random map: unknown, free, occupied cells in blobs-free random mix.
-struct Map {
-  GridSpec spec;
-  std::vector<float> log_odds;
-  std::vector<std::uint8_t> observed;
-  Map(const Eigen::Vector3i& dims, double p_unknown, double p_occupied, Rng& r) {
-    spec.dims = dims;
-    spec.origin = {-1.0f, 2.0f, 0.5f};
-    spec.resolution_m = 0.25f;
-    const std::size_t n = spec.cell_count();
-    log_odds.assign(n, -2.0f);
-    observed.assign(n, 1);
-    for (std::size_t i = 0; i < n; ++i) {
-      const double u = r();
-      if (u < p_unknown) observed[i] = 0;
-      else if (u < p_unknown + p_occupied) log_odds[i] = 2.0f;
-    }
+/// A random map: unknown, free, occupied cells in blobs-free random mix (one draw per cell).
+TestGrid random_map(const Eigen::Vector3i& dims, double p_unknown, double p_occupied, Rng& r) {
+  TestGrid m(dims, {-1.0f, 2.0f, 0.5f}, 0.25f);
+  m.fill(CellClass::Free);
+  for (std::size_t i = 0; i < m.spec.cell_count(); ++i) {
+    const double u = r();
+    if (u < p_unknown) m.set(i, CellClass::Unknown);
+    else if (u < p_unknown + p_occupied) m.set(i, CellClass::Occupied);
   }
-  GridView view() const {
-    GridView v;
-    v.spec = spec;
-    v.log_odds = log_odds.data();
-    v.observed = observed.data();
-    return v;
-  }
-};
+  return m;
+}
 
 TEST(ObstacleDistance, IsTheEdtOfOccupiedOrUnknownCellsInMetres) {
   Rng r(3);
-  const Map m({15, 12, 9}, 0.03, 0.03, r);
+  const TestGrid m = random_map({15, 12, 9}, 0.03, 0.03, r);
   const auto field = obstacle_distance(m.view(), rt::ThreadBudget(2));
   std::vector<std::uint8_t> sites(m.spec.cell_count());
   for (std::size_t i = 0; i < sites.size(); ++i) sites[i] = m.view().classify(i) != CellClass::Free;
@@ -186,7 +172,7 @@ TEST(ObstacleDistance, IsTheEdtOfOccupiedOrUnknownCellsInMetres) {
 TEST(Frontiers, MaskAndFieldsMatchBruteForce) {
   Rng r(4);
   for (int trial = 0; trial < 4; ++trial) {
-    const Map m({14, 11, 8}, 0.15 + 0.1 * trial, 0.1, r);
+    const TestGrid m = random_map({14, 11, 8}, 0.15 + 0.1 * trial, 0.1, r);
     const GridView v = m.view();
     Box bounds;
     bounds.min = m.spec.origin + Eigen::Vector3f(0.6f, 0.3f, 0.0f);
@@ -218,7 +204,7 @@ TEST(Frontiers, MaskAndFieldsMatchBruteForce) {
 
 TEST(Frontiers, QueriedDistancesEqualTheFieldAtTheQueryCells) {
   Rng r(7);
-  const Map m({16, 13, 9}, 0.2, 0.1, r);
+  const TestGrid m = random_map({16, 13, 9}, 0.2, 0.1, r);
   const GridView v = m.view();
   const rt::ThreadBudget budget(2);
   const auto mask = frontier_mask(v, {m.spec.origin, m.spec.max_corner()}, budget);
@@ -247,7 +233,7 @@ TEST(Frontiers, QueriedDistancesEqualTheFieldAtTheQueryCells) {
 
 TEST(Frontiers, GridEdgeIsNotAFrontierAndBoundsRestrict) {
   Rng r(5);
-  Map m({10, 10, 6}, 0.0, 0.0, r);  // all known free: no frontier at all
+  TestGrid m = random_map({10, 10, 6}, 0.0, 0.0, r);  // all known free: no frontier at all
   const Box everywhere{m.spec.origin - Eigen::Vector3f::Constant(1), m.spec.max_corner() + Eigen::Vector3f::Constant(1)};
   const rt::ThreadBudget budget(1);
   auto mask = frontier_mask(m.view(), everywhere, budget);
@@ -266,7 +252,7 @@ TEST(Frontiers, GeodesicDistanceDoesNotPassThroughWalls) {
   // A free slab split by an occupied wall at x = 10 with a gap at y >= 16; the frontier is on the far
   // side. Across the wall the Euclidean distance is short; the geodesic one goes around.
   Rng r(6);
-  Map m({21, 20, 3}, 0.0, 0.0, r);
+  TestGrid m = random_map({21, 20, 3}, 0.0, 0.0, r);
   for (int z = 0; z < 3; ++z)
     for (int y = 0; y < 16; ++y) m.log_odds[m.spec.linear(10, y, z)] = 2.0f;
   for (int z = 0; z < 3; ++z)

@@ -223,8 +223,7 @@ TEST(FrontierMemory, FrontiersTheVehicleStaysNearAreGivenUpAndDroppedFromTheLoca
   std::vector<std::size_t> near;
   for (std::size_t f : m.frontiers()) {
     const GridSpec& s = m.spec();
-    const Eigen::Vector3i c(int(f % std::size_t(s.dims.x())), int((f / std::size_t(s.dims.x())) % std::size_t(s.dims.y())),
-                            int(f / (std::size_t(s.dims.x()) * std::size_t(s.dims.y()))));
+    const Eigen::Vector3i c = s.cell_coords(f);
     if ((s.center_of(c.x(), c.y(), c.z()) - p).norm() <= 1.0f) near.push_back(f);
   }
   ASSERT_FALSE(near.empty());

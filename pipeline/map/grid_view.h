@@ -26,6 +26,11 @@ struct GridSpec {
     return static_cast<std::size_t>(ix) +
            static_cast<std::size_t>(dims.x()) * (static_cast<std::size_t>(iy) + static_cast<std::size_t>(dims.y()) * static_cast<std::size_t>(iz));
   }
+  /// The inverse of linear(): (ix, iy, iz) of linear index i < cell_count().
+  Eigen::Vector3i cell_coords(std::size_t i) const {
+    const auto nx = static_cast<std::size_t>(dims.x()), ny = static_cast<std::size_t>(dims.y());
+    return {static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny))};
+  }
   bool in_bounds(int ix, int iy, int iz) const {
     return ix >= 0 && iy >= 0 && iz >= 0 && ix < dims.x() && iy < dims.y() && iz < dims.z();
   }

@@ -246,7 +246,6 @@ DistanceField dijkstra(const GridView& grid, const std::vector<std::uint8_t>& si
   const GridSpec& spec = grid.spec;
   const std::size_t n = spec.cell_count();
   if (sites.size() != n) throw std::invalid_argument("geodesic_distance: site mask size differs from the grid");
-  const int nx = spec.dims.x(), ny = spec.dims.y(), nz = spec.dims.z();
   const float thr = grid.occupied_threshold_log_odds;
   auto free_cell = [&](std::size_t i) { return grid.observed[i] != 0 && grid.log_odds[i] <= thr; };
   DistanceField field;
@@ -271,9 +270,8 @@ DistanceField dijkstra(const GridView& grid, const std::vector<std::uint8_t>& si
     heap.pop();
     if (d > dist[i]) continue;  // stale entry
     if (early_stop && std::binary_search(targets.begin(), targets.end(), i) && --unsettled == 0) break;
-    const int x = static_cast<int>(i % static_cast<std::size_t>(nx));
-    const int y = static_cast<int>((i / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny));
-    const int z = static_cast<int>(i / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny)));
+    const Eigen::Vector3i c = spec.cell_coords(i);
+    const int x = c.x(), y = c.y(), z = c.z();
     for (int dz = -1; dz <= 1; ++dz)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
@@ -288,7 +286,6 @@ DistanceField dijkstra(const GridView& grid, const std::vector<std::uint8_t>& si
           }
         }
   }
-  (void)nz;
   for (std::size_t i = 0; i < n; ++i) field.distance_m[i] = static_cast<float>(dist[i]);
   return field;
 }
@@ -320,21 +317,14 @@ std::vector<float> site_distance_at(const GridView& grid, const std::vector<std:
     field = dijkstra(grid, sites, inside);
   } else {
     std::vector<Eigen::Vector3i> list;
-    const int nx = spec.dims.x(), ny = spec.dims.y();
     for (std::size_t i = 0; i < sites.size(); ++i)
-      if (sites[i])
-        list.emplace_back(static_cast<int>(i % static_cast<std::size_t>(nx)),
-                          static_cast<int>((i / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny)),
-                          static_cast<int>(i / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny))));
+      if (sites[i]) list.push_back(spec.cell_coords(i));
     if (list.size() * inside.size() > 8 * spec.cell_count()) {
       field = site_distance(grid, sites, metric, budget);
     } else {
       for (std::size_t k = 0; k < cells.size(); ++k) {
         if (cells[k] == SIZE_MAX || list.empty()) continue;
-        const std::size_t c = cells[k];
-        const Eigen::Vector3i q(static_cast<int>(c % static_cast<std::size_t>(nx)),
-                                static_cast<int>((c / static_cast<std::size_t>(nx)) % static_cast<std::size_t>(ny)),
-                                static_cast<int>(c / (static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny))));
+        const Eigen::Vector3i q = spec.cell_coords(cells[k]);
         int best = std::numeric_limits<int>::max();
         for (const auto& p : list) best = std::min(best, (p - q).squaredNorm());
         out[k] = std::sqrt(static_cast<float>(best)) * spec.resolution_m;  // as euclidean_field: sqrt(d2) * res

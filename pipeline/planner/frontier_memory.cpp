@@ -54,7 +54,7 @@ void FrontierMemory::reset(const Box& bounds) {
 }
 
 void FrontierMemory::update(const GridView& local, const Box& bounds) {
-  if (!initialised() || (bounds.min - bounds_.min).norm() > 0.0f || (bounds.max - bounds_.max).norm() > 0.0f) reset(bounds);
+  if (!initialised() || bounds.min != bounds_.min || bounds.max != bounds_.max) reset(bounds);
   if (local.log_odds == nullptr || local.observed == nullptr || (local.spec.dims.array() <= 0).any())
     throw std::invalid_argument("FrontierMemory::update: invalid local grid view");
   const GridSpec& ls = local.spec;
@@ -177,14 +177,14 @@ void FrontierMemory::note_position(const Eigen::Vector3f& position) {
 }
 
 void FrontierMemory::give_up_around(std::size_t cell) {
-  const auto nx = static_cast<std::size_t>(spec_.dims.x()), ny = static_cast<std::size_t>(spec_.dims.y());
-  const Eigen::Vector3f c = spec_.center_of(static_cast<int>(cell % nx), static_cast<int>((cell / nx) % ny),
-                                            static_cast<int>(cell / (nx * ny)));
+  auto center = [&](std::size_t i) {
+    const Eigen::Vector3i c = spec_.cell_coords(i);
+    return spec_.center_of(c.x(), c.y(), c.z());
+  };
+  const Eigen::Vector3f c = center(cell);
   const auto r = static_cast<float>(config_.give_up_radius_m);
   for (std::size_t f : frontiers_) {
-    const Eigen::Vector3f p = spec_.center_of(static_cast<int>(f % nx), static_cast<int>((f / nx) % ny),
-                                              static_cast<int>(f / (nx * ny)));
-    if (f == cell || (p - c).norm() <= r) {
+    if (f == cell || (center(f) - c).norm() <= r) {
       given_up_[f] = 1;
       ++given_up_count_;
     }
@@ -231,10 +231,6 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
   if (!initialised() || frontiers_.empty() || queries.empty()) return out;
   const std::size_t n = spec_.cell_count();
   auto free_cell = [&](std::size_t i) { return state_[i] == kFree || state_[i] == kMixed; };
-  auto coords = [&](std::size_t i) {
-    const auto nx = static_cast<std::size_t>(spec_.dims.x()), ny = static_cast<std::size_t>(spec_.dims.y());
-    return Eigen::Vector3i(static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny)));
-  };
   // Per query: the passable cells it may start from (its own, else its passable 26-neighbours) and the
   // distance from the point's cell to each.
   const double res = spec_.resolution_m;
@@ -285,7 +281,7 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
     heap.pop();
     if (d > dist[i]) continue;
     if (std::binary_search(targets.begin(), targets.end(), i) && --unsettled == 0) break;
-    const Eigen::Vector3i c = coords(i);
+    const Eigen::Vector3i c = spec_.cell_coords(i);
     for (int dz = -1; dz <= 1; ++dz)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {

@@ -87,16 +87,25 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& c, doub
   return min_clearance - margin;  // guaranteed clearance to cell centres: >= collision_radius_m unless escaping
 }
 
+namespace {
+
+/// The memory's configuration for a (validated) planner: it must cover wherever the vehicle may fly.
+FrontierMemoryConfig memory_config(const PlannerConfig& c) {
+  FrontierMemoryConfig m = c.global_frontiers;
+  m.margin_m = std::max(m.margin_m, c.travel_margin_m);
+  m.margin_z_m = std::max(m.margin_z_m, c.travel_margin_z_m);
+  return m;
+}
+
+const PlannerConfig& validated(const PlannerConfig& c) {
+  c.validate();
+  return c;
+}
+
+}  // namespace
+
 Planner::Planner(rt::Runtime& runtime, PlannerConfig config)
-    : runtime_(runtime), config_(std::move(config)), memory_([this] {
-        // The memory must cover wherever the vehicle may fly.
-        config_.validate();
-        FrontierMemoryConfig m = config_.global_frontiers;
-        m.margin_m = std::max(m.margin_m, config_.travel_margin_m);
-        m.margin_z_m = std::max(m.margin_z_m, config_.travel_margin_z_m);
-        return m;
-      }()) {
-  config_.validate();
+    : runtime_(runtime), config_(validated(config)), memory_(memory_config(config_)) {
   beams_ = rt::lidar_beam_subset(config_.beam_elevations, config_.beam_azimuths,
                                  static_cast<float>(config_.beam_half_fov_rad));
 }
@@ -181,22 +190,15 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     }
     // Fallback: local frontiers first, the memory's when the start reaches none. Always: the
     // memory's geodesic field first, the local one when no remembered frontier is reachable.
-    auto local_field = [&] { return site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget); };
-    const GlobalFrontierMode mode = config_.global_frontiers.mode;
-    if (mode == GlobalFrontierMode::Always) {
+    const bool memory_first = config_.global_frontiers.mode == GlobalFrontierMode::Always;
+    if (!memory_first) d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
+    if (use_memory && (memory_first || !std::isfinite(d_frontier[0]))) {
       d_frontier = memory_.distance_at(queries);
-      result.global_frontier = true;
       memory_.note_progress(d_frontier[0]);
-      if (!std::isfinite(d_frontier[0])) {
-        d_frontier = local_field();
+      result.global_frontier = true;
+      if (memory_first && !std::isfinite(d_frontier[0])) {
+        d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
         result.global_frontier = false;
-      }
-    } else {
-      d_frontier = local_field();
-      if (use_memory && !std::isfinite(d_frontier[0])) {
-        d_frontier = memory_.distance_at(queries);
-        result.global_frontier = true;
-        memory_.note_progress(d_frontier[0]);
       }
     }
   }
