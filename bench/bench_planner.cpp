@@ -95,11 +95,15 @@ std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state, 
   return r;
 }
 
-void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric, int threads) {
+/// One planning round; `memory` selects the global frontier memory (Off: the paper's planner). The
+/// memory's give-up rules act over the repeated rounds at the same start, as over a hovering vehicle's.
+void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric, int threads,
+                     GlobalFrontierMode memory = GlobalFrontierMode::Always) {
   auto runtime = make_runtime(opencl, state, threads);
   if (!runtime) return;
   PlannerConfig cfg;
   cfg.frontier_metric = metric;
+  cfg.global_frontiers.mode = memory;
   Planner planner(*runtime, cfg);
   const CaveGrid& g = cave();
   const Box bounds{g.spec.origin, g.spec.max_corner()};
@@ -206,6 +210,12 @@ void BM_Csqmi(benchmark::State& state, bool opencl) {
 // calling thread's share), the figure to use when the machine is shared.
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu_1thread, false, FrontierMetric::Euclidean, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_no_memory, false, FrontierMetric::Euclidean, 2, GlobalFrontierMode::Off)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_no_memory_1thread, false, FrontierMetric::Euclidean, 1, GlobalFrontierMode::Off)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
