@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -96,7 +97,9 @@ std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state, 
 }
 
 /// One planning round; `memory` selects the global frontier memory (Off: the paper's planner). The
-/// memory's give-up rules act over the repeated rounds at the same start, as over a hovering vehicle's.
+/// memory's give-up and stall rules are switched off: over the repeated rounds at the same start they
+/// would give up frontier after frontier, so the work per round would depend on the iteration count.
+/// Each round does what every round of a run does (fold, walls, frontier set, Dijkstra).
 void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric, int threads,
                      GlobalFrontierMode memory = GlobalFrontierMode::Always) {
   auto runtime = make_runtime(opencl, state, threads);
@@ -104,6 +107,8 @@ void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric
   PlannerConfig cfg;
   cfg.frontier_metric = metric;
   cfg.global_frontiers.mode = memory;
+  cfg.global_frontiers.give_up_rounds = 60000;
+  cfg.global_frontiers.stall_rounds = std::numeric_limits<int>::max();
   Planner planner(*runtime, cfg);
   const CaveGrid& g = cave();
   const Box bounds{g.spec.origin, g.spec.max_corner()};

@@ -4,7 +4,6 @@
 #include <array>
 #include <cmath>
 #include <limits>
-#include <queue>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -47,6 +46,7 @@ void FrontierMemory::reset(const Box& bounds) {
   given_up_count_ = 0;
   frontiers_.clear();
   dist_.clear();
+  target_.clear();
   source_.clear();
   nearest_ = SIZE_MAX;
   best_distance_m_ = std::numeric_limits<double>::infinity();
@@ -120,19 +120,38 @@ void FrontierMemory::update(const GridView& local, const Box& bounds) {
 }
 
 void FrontierMemory::update_walls(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi) {
+  // near_wall = 3 x 3 x 3 dilation of (state >= kOccupied), separably: x, then y, then z. Cells in
+  // [a, b) are recomputed; the passes read one more cell on each side where the grid has it.
   const Eigen::Vector3i a = (lo - Eigen::Vector3i::Ones()).cwiseMax(0);
   const Eigen::Vector3i b = (hi + Eigen::Vector3i::Ones()).cwiseMin(spec_.dims);
+  const Eigen::Vector3i ea = (a - Eigen::Vector3i::Ones()).cwiseMax(0);
+  const Eigen::Vector3i eb = (b + Eigen::Vector3i::Ones()).cwiseMin(spec_.dims);
+  const Eigen::Vector3i e = eb - ea;  // the extended box the scratch covers
+  const std::size_t ex = static_cast<std::size_t>(e.x()), exy = ex * static_cast<std::size_t>(e.y());
+  wall_x_.assign(exy * static_cast<std::size_t>(e.z()), 0);
+  wall_y_.assign(wall_x_.size(), 0);
+  auto at = [&](int x, int y, int z) {
+    return static_cast<std::size_t>(x - ea.x()) + ex * static_cast<std::size_t>(y - ea.y()) + exy * static_cast<std::size_t>(z - ea.z());
+  };
+  const int nx = spec_.dims.x();
+  for (int z = ea.z(); z < eb.z(); ++z)
+    for (int y = ea.y(); y < eb.y(); ++y) {
+      const std::uint8_t* row = state_.data() + spec_.linear(0, y, z);
+      for (int x = a.x(); x < b.x(); ++x) {
+        const bool w = row[x] >= kOccupied || (x > 0 && row[x - 1] >= kOccupied) || (x + 1 < nx && row[x + 1] >= kOccupied);
+        wall_x_[at(x, y, z)] = w;
+      }
+    }
+  for (int z = ea.z(); z < eb.z(); ++z)
+    for (int y = a.y(); y < b.y(); ++y)
+      for (int x = a.x(); x < b.x(); ++x)
+        wall_y_[at(x, y, z)] = wall_x_[at(x, y, z)] | (y > ea.y() ? wall_x_[at(x, y - 1, z)] : 0) |
+                               (y + 1 < eb.y() ? wall_x_[at(x, y + 1, z)] : 0);
   for (int z = a.z(); z < b.z(); ++z)
     for (int y = a.y(); y < b.y(); ++y)
-      for (int x = a.x(); x < b.x(); ++x) {
-        std::uint8_t wall = 0;
-        for (int dz = -1; dz <= 1 && !wall; ++dz)
-          for (int dy = -1; dy <= 1 && !wall; ++dy)
-            for (int dx = -1; dx <= 1 && !wall; ++dx)
-              if (spec_.in_bounds(x + dx, y + dy, z + dz) && state_[spec_.linear(x + dx, y + dy, z + dz)] >= kOccupied)
-                wall = 1;
-        near_wall_[spec_.linear(x, y, z)] = wall;
-      }
+      for (int x = a.x(); x < b.x(); ++x)
+        near_wall_[spec_.linear(x, y, z)] = wall_y_[at(x, y, z)] | (z > ea.z() ? wall_y_[at(x, y, z - 1)] : 0) |
+                                            (z + 1 < eb.z() ? wall_y_[at(x, y, z + 1)] : 0);
 }
 
 void FrontierMemory::find_frontiers() {
@@ -261,56 +280,91 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
   targets.erase(std::unique(targets.begin(), targets.end()), targets.end());
 
   // Dijkstra from the live frontiers through Free cells, stopped once every target is settled.
-  // dist_ persists between calls (all +inf between them): only the cells reached are reset after.
-  std::vector<double>& dist = dist_;
-  if (dist.size() != n) dist.assign(n, std::numeric_limits<double>::infinity());
+  // dist_ and target_ persist between calls (+inf and 0 between them): only the cells reached and
+  // the targets are reset after. Keys are float: paths of a few thousand cells keep 1e-5 relative.
+  constexpr float kFar = std::numeric_limits<float>::infinity();
+  std::vector<float>& dist = dist_;
+  if (dist.size() != n) dist.assign(n, kFar);
   if (source_.size() != n) source_.assign(n, 0);
+  if (target_.size() != n) target_.assign(n, 0);
+  for (std::size_t t : targets) target_[t] = 1;
   std::vector<std::size_t>& touched = touched_;
   touched.clear();
-  using Item = std::pair<double, std::size_t>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<>> heap;
-  for (std::size_t f : frontiers_) {
-    dist[f] = 0.0;
-    source_[f] = static_cast<std::uint32_t>(f);
-    touched.push_back(f);
-    heap.emplace(0.0, f);
-  }
-  std::size_t unsettled = targets.size();
-  while (!heap.empty()) {
-    const auto [d, i] = heap.top();
-    heap.pop();
-    if (d > dist[i]) continue;
-    if (std::binary_search(targets.begin(), targets.end(), i) && --unsettled == 0) break;
-    const Eigen::Vector3i c = spec_.cell_coords(i);
+  // The 26 neighbours as linear offsets with their edge lengths; cells on the grid's faces take the
+  // bounds-checked path.
+  const int nx = spec_.dims.x(), ny = spec_.dims.y(), nz = spec_.dims.z();
+  struct Step {
+    int dx, dy, dz;
+    std::ptrdiff_t offset;
+    float length;
+  };
+  std::array<Step, 26> steps{};
+  {
+    std::size_t k = 0;
     for (int dz = -1; dz <= 1; ++dz)
       for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
           const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
-          const Eigen::Vector3i cn(c.x() + dx, c.y() + dy, c.z() + dz);
-          if (order == 0 || !spec_.in_bounds(cn.x(), cn.y(), cn.z())) continue;
-          const std::size_t j = spec_.linear(cn.x(), cn.y(), cn.z());
-          if (!free_cell(j)) continue;
-          const double nd = d + step[order] * (near_wall_[j] ? config_.wall_cost_factor : 1.0);
-          if (nd < dist[j]) {
-            if (std::isinf(dist[j])) touched.push_back(j);
-            dist[j] = nd;
-            source_[j] = source_[i];
-            heap.emplace(nd, j);
-          }
+          if (order == 0) continue;
+          steps[k++] = {dx, dy, dz, dx + static_cast<std::ptrdiff_t>(nx) * (dy + static_cast<std::ptrdiff_t>(ny) * dz),
+                        static_cast<float>(step[order])};
         }
   }
+  const auto wall_factor = static_cast<float>(config_.wall_cost_factor);
+  using Item = std::pair<float, std::uint32_t>;
+  std::vector<Item>& heap = heap_;
+  heap.clear();
+  auto push = [&](float d, std::size_t j) {
+    heap.emplace_back(d, static_cast<std::uint32_t>(j));
+    std::push_heap(heap.begin(), heap.end(), std::greater<>());
+  };
+  for (std::size_t f : frontiers_) {
+    dist[f] = 0.0f;
+    source_[f] = static_cast<std::uint32_t>(f);
+    touched.push_back(f);
+    heap.emplace_back(0.0f, static_cast<std::uint32_t>(f));
+  }
+  std::make_heap(heap.begin(), heap.end(), std::greater<>());
+  std::size_t unsettled = targets.size();
+  auto relax = [&](std::size_t i, float d, std::size_t j, float length) {
+    if (!free_cell(j)) return;
+    const float nd = d + (near_wall_[j] ? length * wall_factor : length);
+    if (nd < dist[j]) {
+      if (dist[j] == kFar) touched.push_back(j);
+      dist[j] = nd;
+      source_[j] = source_[i];
+      push(nd, j);
+    }
+  };
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end(), std::greater<>());
+    const auto [d, i32] = heap.back();
+    heap.pop_back();
+    const std::size_t i = i32;
+    if (d > dist[i]) continue;
+    if (target_[i] && --unsettled == 0) break;
+    const Eigen::Vector3i c = spec_.cell_coords(i);
+    if (c.x() > 0 && c.y() > 0 && c.z() > 0 && c.x() + 1 < nx && c.y() + 1 < ny && c.z() + 1 < nz) {
+      for (const Step& s : steps) relax(i, d, static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + s.offset), s.length);
+    } else {
+      for (const Step& s : steps)
+        if (spec_.in_bounds(c.x() + s.dx, c.y() + s.dy, c.z() + s.dz))
+          relax(i, d, static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + s.offset), s.length);
+    }
+  }
+  for (std::size_t t : targets) target_[t] = 0;
   nearest_ = SIZE_MAX;
   for (std::size_t q = 0; q < queries.size(); ++q) {
     double best = std::numeric_limits<double>::infinity();
     for (const auto& [cell, offset] : starts[q]) {
-      if (dist[cell] + offset < best) {
-        best = dist[cell] + offset;
+      if (static_cast<double>(dist[cell]) + offset < best) {
+        best = static_cast<double>(dist[cell]) + offset;
         if (q == 0) nearest_ = source_[cell];
       }
     }
     out[q] = static_cast<float>(best);
   }
-  for (std::size_t i : touched) dist[i] = std::numeric_limits<double>::infinity();
+  for (std::size_t i : touched) dist[i] = kFar;
   return out;
 }
 

@@ -24,6 +24,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -121,11 +122,14 @@ class FrontierMemory {
   std::vector<std::uint16_t> near_rounds_;  ///< rounds a frontier cell spent near the vehicle
   std::vector<std::uint8_t> given_up_;
   std::vector<std::uint8_t> near_wall_;  ///< Mixed, or an Occupied or Mixed cell among the 26 neighbours
+  std::vector<std::uint8_t> wall_x_, wall_y_;  ///< update_walls' scratch (the x and xy dilations)
   std::size_t given_up_count_ = 0;
   std::vector<std::size_t> frontiers_;
   void give_up_around(std::size_t cell);
 
-  mutable std::vector<double> dist_;          ///< distance_at's scratch, all +inf between calls
+  mutable std::vector<float> dist_;           ///< distance_at's scratch, all +inf between calls
+  mutable std::vector<std::uint8_t> target_;  ///< distance_at's target marks, all 0 between calls
+  mutable std::vector<std::pair<float, std::uint32_t>> heap_;  ///< distance_at's priority queue
   mutable std::vector<std::uint32_t> source_;  ///< the frontier each reached cell's distance comes from
   mutable std::size_t nearest_ = SIZE_MAX;     ///< the frontier nearest to the last call's first query
   double best_distance_m_ = std::numeric_limits<double>::infinity();

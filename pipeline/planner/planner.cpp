@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include <tbb/task_group.h>
+
 #include "runtime/timer.h"
 
 namespace gmmx::planner {
@@ -117,83 +119,107 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   const rt::ThreadBudget& budget = runtime_.threads();
   PlanResult result;
   {
-    rt::ScopedTimer t(profiler, "planner.obstacle_edt");
-    obstacle_distance(grid, budget, obstacles_, obstacle_sites_, static_cast<float>(config_.vertical_scale()));
+    rt::ScopedTimer t(profiler, "planner.primitives");
+    result.candidates = build_action_space(start, config_.primitives);
   }
-  {
-    rt::ScopedTimer t(profiler, "planner.frontiers");
-    frontier_mask(grid, bounds, budget, frontiers_);
-  }
+  const std::size_t n = result.candidates.size();
+  // d(x) is wanted at the start and the feasible endpoints; the memory's Dijkstra is given every
+  // endpoint so that it can run before feasibility is known (the distances it settles do not depend
+  // on the other targets).
+  std::vector<Eigen::Vector3f> queries{start.position.cast<float>()};
+  for (const Candidate& c : result.candidates)
+    queries.push_back(c.primitive.derivative(0, c.primitive.duration_s()).head<3>().cast<float>());
   const bool use_memory = config_.global_frontiers.mode != GlobalFrontierMode::Off;
-  if (use_memory) {
+  // Fallback: local frontiers first, the memory's when the start reaches none. Always: the memory's
+  // geodesic field first, the local one when no remembered frontier is reachable.
+  const bool memory_first = config_.global_frontiers.mode == GlobalFrontierMode::Always;
+  std::vector<float> d_memory;
+  // The memory's work is serial (fold, frontier set, Dijkstra); it runs as one task beside the
+  // parallel EDT, safety checks and CSQMI, which touch nothing it does.
+  auto memory_work = [&] {
     rt::ScopedTimer t(profiler, "planner.frontier_memory");
     memory_.update(grid, bounds);
     memory_.note_position(start.position.cast<float>());
+    if (memory_first) d_memory = memory_.distance_at(queries);
+  };
+  const Eigen::Vector3f margin(static_cast<float>(config_.travel_margin_m), static_cast<float>(config_.travel_margin_m),
+                               static_cast<float>(config_.travel_margin_z_m));
+  const Box travel{bounds.min - margin, bounds.max + margin};
+  result.scores.resize(n);
+  std::vector<std::size_t> feasible;
+  auto grid_work = [&] {
+    {
+      rt::ScopedTimer t(profiler, "planner.obstacle_edt");
+      obstacle_distance(grid, budget, obstacles_, obstacle_sites_, static_cast<float>(config_.vertical_scale()));
+    }
+    {
+      rt::ScopedTimer t(profiler, "planner.frontiers");
+      frontier_mask(grid, bounds, budget, frontiers_);
+    }
+    {
+      rt::ScopedTimer t(profiler, "planner.safety");
+      for (std::size_t i = 0; i < n; ++i) {
+        const Candidate& c = result.candidates[i];
+        CandidateScore& s = result.scores[i];
+        s.library_id = c.library_id;
+        s.index = c.index;
+        s.action = c.action;
+        s.min_clearance_m = safety_clearance(obstacles_, c, config_.collision_radius_m, config_.path_step_cells,
+                                             config_.keep_inside_bounds ? &travel : nullptr);
+        s.feasible = s.min_clearance_m >= 0.0;  // Alg. 1 line 5
+        if (s.feasible) feasible.push_back(i);
+      }
+    }
+    // Alg. 1 line 7: I at the endpoints of the feasible candidates.
+    if (!feasible.empty()) {
+      std::vector<float> endpoints;
+      endpoints.reserve(4 * feasible.size());
+      for (std::size_t i : feasible) {
+        const MotionPrimitive& p = result.candidates[i].primitive;
+        const Eigen::Vector4d end = p.derivative(0, p.duration_s());
+        for (int a = 0; a < 4; ++a) endpoints.push_back(static_cast<float>(end[a]));
+      }
+      const std::size_t cells = grid.spec.cell_count();
+      const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
+                             grid.spec.resolution_m};
+      std::vector<double> info(feasible.size());
+      rt::CsqmiParams params = config_.csqmi;
+      params.certain_free_log_odds = config_.certain_free_log_odds;
+      params.certain_occupied_log_odds = config_.certain_occupied_log_odds;
+      rt::csqmi(runtime_, cg, params, endpoints, beams_, info);
+      for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
+    }
+  };
+  budget.run([&] {
+    tbb::task_group tasks;
+    if (use_memory) tasks.run(memory_work);
+    try {
+      grid_work();
+    } catch (...) {
+      try {
+        tasks.wait();
+      } catch (...) {
+      }
+      throw;
+    }
+    tasks.wait();
+  });
+  if (use_memory) {
     memory_.drop_given_up(grid.spec, frontiers_);
     result.global_frontier_cells = memory_.frontier_count();
     result.frontiers_given_up = memory_.given_up_count();
   }
   result.frontier_cells = static_cast<std::size_t>(std::count(frontiers_.begin(), frontiers_.end(), std::uint8_t{1}));
-  {
-    rt::ScopedTimer t(profiler, "planner.primitives");
-    result.candidates = build_action_space(start, config_.primitives);
-  }
-  const Eigen::Vector3f margin(static_cast<float>(config_.travel_margin_m), static_cast<float>(config_.travel_margin_m),
-                               static_cast<float>(config_.travel_margin_z_m));
-  const Box travel{bounds.min - margin, bounds.max + margin};
-  const std::size_t n = result.candidates.size();
-  result.scores.resize(n);
-  std::vector<std::size_t> feasible;
-  {
-    rt::ScopedTimer t(profiler, "planner.safety");
-    for (std::size_t i = 0; i < n; ++i) {
-      const Candidate& c = result.candidates[i];
-      CandidateScore& s = result.scores[i];
-      s.library_id = c.library_id;
-      s.index = c.index;
-      s.action = c.action;
-      s.min_clearance_m = safety_clearance(obstacles_, c, config_.collision_radius_m, config_.path_step_cells,
-                                           config_.keep_inside_bounds ? &travel : nullptr);
-      s.feasible = s.min_clearance_m >= 0.0;  // Alg. 1 line 5
-      if (s.feasible) feasible.push_back(i);
-    }
-  }
-  // Alg. 1 line 7: I at the endpoints of the feasible candidates.
-  if (!feasible.empty()) {
-    std::vector<float> endpoints;
-    endpoints.reserve(4 * feasible.size());
-    for (std::size_t i : feasible) {
-      const MotionPrimitive& p = result.candidates[i].primitive;
-      const Eigen::Vector4d end = p.derivative(0, p.duration_s());
-      for (int a = 0; a < 4; ++a) endpoints.push_back(static_cast<float>(end[a]));
-    }
-    const std::size_t cells = grid.spec.cell_count();
-    const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
-                           grid.spec.resolution_m};
-    std::vector<double> info(feasible.size());
-    rt::CsqmiParams params = config_.csqmi;
-    params.certain_free_log_odds = config_.certain_free_log_odds;
-    params.certain_occupied_log_odds = config_.certain_occupied_log_odds;
-    rt::csqmi(runtime_, cg, params, endpoints, beams_, info);
-    for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
-  }
   // Alg. 1 line 8: V = d(xi_0) - d(xi_tau); zero where either distance is unknown (no frontier, or a
-  // geodesic field that does not reach the point). d is evaluated at the start and the feasible
-  // endpoints only (site_distance_at), not as a whole field.
+  // geodesic field that does not reach the point). d is evaluated at the start and the endpoints
+  // only (site_distance_at), not as a whole field.
   std::vector<float> d_frontier;
   {
     rt::ScopedTimer t(profiler, "planner.frontier_distance");
-    std::vector<Eigen::Vector3f> queries{start.position.cast<float>()};
-    for (std::size_t i : feasible) {
-      const MotionPrimitive& p = result.candidates[i].primitive;
-      queries.push_back(p.derivative(0, p.duration_s()).head<3>().cast<float>());
-    }
-    // Fallback: local frontiers first, the memory's when the start reaches none. Always: the
-    // memory's geodesic field first, the local one when no remembered frontier is reachable.
-    const bool memory_first = config_.global_frontiers.mode == GlobalFrontierMode::Always;
+
     if (!memory_first) d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
     if (use_memory && (memory_first || !std::isfinite(d_frontier[0]))) {
-      d_frontier = memory_.distance_at(queries);
+      d_frontier = memory_first ? std::move(d_memory) : memory_.distance_at(queries);
       memory_.note_progress(d_frontier[0]);
       result.global_frontier = true;
       if (memory_first && !std::isfinite(d_frontier[0])) {
@@ -201,12 +227,13 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
         result.global_frontier = false;
       }
     }
+    if (d_frontier.size() != queries.size()) throw std::logic_error("Planner::plan: frontier distances missing");
   }
   result.start_frontier_distance_m = d_frontier[0];
   const double d0 = result.start_frontier_distance_m;
   for (std::size_t k = 0; k < feasible.size(); ++k) {
     const std::size_t i = feasible[k];
-    const double d1 = d_frontier[k + 1];
+    const double d1 = d_frontier[i + 1];
     CandidateScore& s = result.scores[i];
     s.frontier_reward_m = std::isfinite(d0) && std::isfinite(d1) ? d0 - d1 : 0.0;
     s.objective = s.information_nats + config_.alpha * s.frontier_reward_m;  // Eq. (9)
