@@ -60,6 +60,26 @@ ExploreRun run_explorer(explore::MapMode mode, double duration_s, int threads, s
     ss >> m.t >> c >> m.entropy_nats >> c >> m.explored_m3 >> c >> m.bytes_sent;
     run.metrics.push_back(m);
   }
+  // plans.csv: one row per planning round (1 Hz, from t = 0), each naming its feasible count and, when
+  // one was feasible, the chosen library.
+  std::ifstream plans(dir + "/plans.csv");
+  std::getline(plans, line);
+  EXPECT_EQ(line.rfind("t,x,y,z,yaw,speed_mps,candidates,feasible,chosen_library", 0), 0u) << line;
+  std::size_t plan_rows = 0;
+  while (std::getline(plans, line)) {
+    double t = 0.0, v = 0.0;
+    int candidates = 0, feasible = 0, library = 0;
+    char c = 0;
+    std::stringstream ss(line);
+    ss >> t >> c;
+    for (int k = 0; k < 5; ++k) ss >> v >> c;
+    ss >> candidates >> c >> feasible >> c >> library;
+    EXPECT_NEAR(t, static_cast<double>(plan_rows), 1e-6) << line;
+    EXPECT_EQ(candidates, 67) << line;
+    EXPECT_TRUE(feasible > 0 ? library >= 1 && library <= 6 : library == -1) << line;
+    ++plan_rows;
+  }
+  EXPECT_EQ(plan_rows, static_cast<std::size_t>(std::floor(duration_s + 1e-9)) + 1);
   std::ifstream sj(dir + "/summary.json");
   const auto j = nlohmann::json::parse(sj);
   for (const char* key : {"mode", "duration_s", "bytes_sent", "entropy_start_nats", "entropy_end_nats", "collisions",

@@ -104,6 +104,7 @@ TEST(MotionPrimitive, ArcsTurnTheRightWay) {
 
 TEST(ActionSpace, TableOneLibrariesWithBounds) {
   PrimitiveLibraryConfig cfg;
+  cfg.libraries = table_one_libraries();
   const State s = State::hover({0.0, 0.0, 0.0}, 0.3);
   const auto cands = build_action_space(s, cfg);
   ASSERT_EQ(cands.size(), 65u);
@@ -142,6 +143,34 @@ TEST(ActionSpace, TableOneLibrariesWithBounds) {
   EXPECT_EQ(per_lib[3], 15);
   EXPECT_EQ(per_lib[4], 15);
   EXPECT_EQ(per_lib[5], 5);
+}
+
+TEST(ActionSpace, DefaultLibrariesAddTurningInPlaceBeforeMplFive) {
+  PrimitiveLibraryConfig cfg;  // default_libraries()
+  const State s = State::hover({1.0, -2.0, 0.5}, 0.3);
+  const auto cands = build_action_space(s, cfg);
+  ASSERT_EQ(cands.size(), 67u);
+  std::vector<int> order;
+  for (const auto& c : cands)
+    if (order.empty() || order.back() != c.library_id) order.push_back(c.library_id);
+  EXPECT_EQ(order, (std::vector<int>{1, 2, 3, 4, 6, 5}));
+  int turns = 0;
+  for (const auto& c : cands) {
+    if (c.library_id != 6) continue;
+    ++turns;
+    EXPECT_EQ(c.action.v_x_mps, 0.0);
+    EXPECT_EQ(c.action.v_z_mps, 0.0);
+    EXPECT_DOUBLE_EQ(std::abs(c.action.omega_radps), cfg.omega_max_radps);
+    EXPECT_DOUBLE_EQ(c.primitive.duration_s(), cfg.tau_s);
+    // From rest it stays where it is and turns: position fixed over the whole primitive, the end yaw
+    // rate is omega, and the heading moves the way omega says.
+    for (double t = 0.0; t <= c.primitive.duration_s(); t += 0.05)
+      EXPECT_LT((c.primitive.at(t).position - s.position).norm(), 1e-9) << "t " << t;
+    EXPECT_NEAR(c.primitive.at(c.primitive.duration_s()).yaw_rate, c.action.omega_radps, kPolyTol);
+    EXPECT_GT((c.primitive.at(c.primitive.duration_s()).yaw - s.yaw) * c.action.omega_radps, 0.0);
+  }
+  EXPECT_EQ(turns, 2);
+  EXPECT_LT(cands[60].action.omega_radps, 0.0);  // clockwise first
 }
 
 TEST(ActionSpace, SpeedBoundHoldsFromMovingStates) {

@@ -99,8 +99,70 @@ TEST(Planner, TurnsTowardUnknownSpaceInAKnownCorridor) {
       }
     }
     EXPECT_GT(feasible, 3);
-    EXPECT_LT(feasible, 65);  // the vertical and the long turning primitives hit the floor, ceiling or walls
+    EXPECT_LT(feasible, 67);  // the vertical and the long turning primitives hit the floor, ceiling or walls
   }
+}
+
+/// The SubT trap (subt-west, start 2: 1400 s of hovering): a known passage running along x whose
+/// west end (x = -1) is closed, open to +y beyond a face of the bounds at y = 0.74, a wall at
+/// y = -1.8, unknown space at the east end (x >= 6), and the vehicle at rest at the origin facing
+/// 0.62 rad (north-east). Forward arcs leave the bounds or end too close to the wall, backward arcs
+/// reach the west end: with Table I only the vertical primitives are feasible.
+struct TrapPassage {
+  TestGrid grid{{100, 40, 20}, {-10.0f, -4.0f, -2.0f}, 0.2f};
+  Box bounds;
+  TrapPassage() {
+    grid.fill(CellClass::Occupied);
+    grid.paint({-1.0f, -1.8f, -1.0f}, {9.0f, 3.0f, 1.0f}, CellClass::Free);
+    grid.paint({6.0f, -1.8f, -1.0f}, {9.0f, 3.0f, 1.0f}, CellClass::Unknown);
+    bounds = grid.box();
+    bounds.max.y() = 0.74f;
+  }
+};
+
+/// Plans `rounds` rounds on a fixed grid, following each plan for one replanning period; returns the
+/// final state.
+State follow_plans(Planner& planner, const TrapPassage& trap, State st, int rounds) {
+  for (int round = 0; round < rounds; ++round) {
+    const PlanResult r = planner.plan(trap.grid.view(), trap.bounds, st);
+    st = r.trajectory.at(planner.config().primitives.replan_period_s);
+  }
+  return st;
+}
+
+TEST(Planner, TurnsInPlaceWhereNoArcIsFeasibleAndThenLeaves) {
+  auto runtime = cpu_runtime();
+  const TrapPassage trap;
+  const State start = State::hover({0.0, 0.0, 0.0}, 0.62);
+  {
+    PlannerConfig cfg;
+    cfg.primitives.libraries = table_one_libraries();
+    Planner planner(runtime, cfg);
+    const PlanResult r = planner.plan(trap.grid.view(), trap.bounds, start);
+    ASSERT_GE(r.chosen, 0);
+    for (std::size_t i = 0; i < r.scores.size(); ++i)
+      if (r.scores[i].feasible) {
+        EXPECT_EQ(r.scores[i].library_id, 5) << "candidate " << i;
+      }
+    const State end = follow_plans(planner, trap, start, 12);
+    EXPECT_LT((end.position.head<2>() - start.position.head<2>()).norm(), 0.1) << "Table I alone escaped the trap";
+  }
+  // The default libraries: the vehicle turns in place (the turn ties with hovering, is listed before
+  // it, and the tie goes to the first), and within a few rounds an arc along the passage toward the
+  // unknown east end wins.
+  PlannerConfig cfg;
+  Planner planner(runtime, cfg);
+  const PlanResult first = planner.plan(trap.grid.view(), trap.bounds, start);
+  ASSERT_GE(first.chosen, 0);
+  EXPECT_EQ(first.scores[static_cast<std::size_t>(first.chosen)].library_id, 6);
+  double hover_objective = -1.0, turn_objective = -1.0;
+  for (const auto& s : first.scores) {
+    if (s.library_id == 5 && s.action.v_z_mps == 0.0) hover_objective = s.objective;
+    if (s.library_id == 6 && s.feasible) turn_objective = std::max(turn_objective, s.objective);
+  }
+  EXPECT_EQ(turn_objective, hover_objective);  // same place, same I (the LiDAR sees 360 deg), V = 0
+  const State end = follow_plans(planner, trap, start, 12);
+  EXPECT_GT(end.position.x(), 2.0) << "the vehicle did not leave along the passage: at (" << end.position.transpose() << ")";
 }
 
 class PlannerSafety : public ::testing::TestWithParam<double> {};
@@ -181,7 +243,7 @@ TEST(Planner, StopsWhenNothingIsFeasible) {
   const PlanResult r = planner.plan(g.view(), g.box(), start);
   EXPECT_TRUE(r.stopped);
   EXPECT_EQ(r.chosen, -1);
-  ASSERT_EQ(r.scores.size(), 65u);
+  ASSERT_EQ(r.scores.size(), 67u);
   for (const auto& s : r.scores) {
     EXPECT_FALSE(s.feasible);
     EXPECT_EQ(s.information_nats, 0.0);

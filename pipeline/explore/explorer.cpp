@@ -286,6 +286,31 @@ struct Explorer::State {
 
   /// Adopts a planning round's result from t0 on; `current` is the state it replaces there.
   void adopt(const planner::PlanResult& result, double t0, const planner::State& current) {
+    if (recorder) {
+      PlanSample p;
+      p.t = t0;
+      p.x = current.position.x();
+      p.y = current.position.y();
+      p.z = current.position.z();
+      p.yaw = current.yaw;
+      p.speed_mps = current.velocity.norm();
+      p.candidates = static_cast<int>(result.scores.size());
+      for (const auto& s : result.scores) p.feasible += s.feasible ? 1 : 0;
+      if (result.chosen >= 0) {
+        const planner::CandidateScore& c = result.scores[static_cast<std::size_t>(result.chosen)];
+        p.chosen_library = c.library_id;
+        p.chosen_index = c.index;
+        p.v_x = c.action.v_x_mps;
+        p.v_z = c.action.v_z_mps;
+        p.omega = c.action.omega_radps;
+        p.information_nats = c.information_nats;
+        p.frontier_reward_m = c.frontier_reward_m;
+        p.objective = c.objective;
+      }
+      p.start_frontier_distance_m = result.start_frontier_distance_m;
+      p.global_frontier = result.global_frontier ? 1 : 0;
+      recorder->plan(p);
+    }
     trajectory = result.trajectory;
     trajectory_t0 = t0;
     ++summary.plans;

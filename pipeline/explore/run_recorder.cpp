@@ -47,7 +47,10 @@ RunRecorder::RunRecorder(const std::string& out_dir) : dir_(out_dir) {
   if (ec) throw std::runtime_error("cannot create output directory " + out_dir + ": " + ec.message());
   trajectory_ = open_or_throw(std::filesystem::path(out_dir) / "trajectory.csv");
   metrics_ = open_or_throw(std::filesystem::path(out_dir) / "metrics.csv");
+  plans_ = open_or_throw(std::filesystem::path(out_dir) / "plans.csv");
   trajectory_ << "t,x,y,z,yaw,vx,vy,vz,clearance_m\n";
+  plans_ << "t,x,y,z,yaw,speed_mps,candidates,feasible,chosen_library,chosen_index,v_x,v_z,omega,information_nats,"
+            "frontier_reward_m,objective,start_frontier_distance_m,global_frontier\n";
   metrics_ << "t,entropy_nats,explored_m3,bytes_sent,bytes_raw,keyframes,components,frontier_cells,global_frontier_cells,"
               "frontiers_given_up,global_frontier\n";
 }
@@ -63,11 +66,20 @@ void RunRecorder::metrics(const MetricsSample& s) {
            << s.frontiers_given_up << ',' << s.global_frontier << '\n';
   metrics_.flush();
   trajectory_.flush();
+  plans_.flush();
+}
+
+void RunRecorder::plan(const PlanSample& s) {
+  plans_ << s.t << ',' << s.x << ',' << s.y << ',' << s.z << ',' << s.yaw << ',' << s.speed_mps << ',' << s.candidates
+         << ',' << s.feasible << ',' << s.chosen_library << ',' << s.chosen_index << ',' << s.v_x << ',' << s.v_z << ','
+         << s.omega << ',' << s.information_nats << ',' << s.frontier_reward_m << ',' << s.objective << ','
+         << s.start_frontier_distance_m << ',' << s.global_frontier << '\n';
 }
 
 void RunRecorder::summary(const RunSummary& s) {
   trajectory_.flush();
   metrics_.flush();
+  plans_.flush();
   auto f = open_or_throw(std::filesystem::path(dir_) / "summary.json");
   f << to_json(s).dump(2) << '\n';
   if (!f) throw std::runtime_error("cannot write " + dir_ + "/summary.json");

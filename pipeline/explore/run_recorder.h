@@ -4,6 +4,8 @@
 //
 //   trajectory.csv  t, x, y, z, yaw (world frame), then vx, vy, vz, clearance_m; every sensor tick (10 Hz)
 //   metrics.csv     t, entropy_nats, explored_m3, bytes_sent, then bytes_raw, keyframes, components; 1 Hz
+//   plans.csv       one row per planning round: start state, feasible candidates, the chosen action
+//                   and its I, V and objective, d(x) at the start (for debugging the planner)
 //   summary.json    mode, duration_s, bytes_sent, entropy_start_nats, entropy_end_nats, collisions,
 //                   min_clearance_m, and more (see RunSummary)
 
@@ -37,6 +39,22 @@ struct MetricsSample {
   std::uint64_t global_frontier_cells = 0;
   std::uint64_t frontiers_given_up = 0;
   int global_frontier = 0;
+};
+
+/// One planning round (planner::PlanResult, condensed). chosen_* are -1 / 0 when the planner stopped.
+struct PlanSample {
+  double t = 0.0;
+  double x = 0.0, y = 0.0, z = 0.0, yaw = 0.0, speed_mps = 0.0;  ///< the state planned from
+  int candidates = 0;
+  int feasible = 0;
+  int chosen_library = -1;
+  int chosen_index = -1;
+  double v_x = 0.0, v_z = 0.0, omega = 0.0;  ///< the chosen action
+  double information_nats = 0.0;
+  double frontier_reward_m = 0.0;
+  double objective = 0.0;
+  double start_frontier_distance_m = 0.0;  ///< inf when no frontier is reachable
+  int global_frontier = 0;                 ///< d(x) came from the global frontier memory
 };
 
 struct RunSummary {
@@ -75,6 +93,7 @@ class RunRecorder {
   explicit RunRecorder(const std::string& out_dir);
   void trajectory(const TrajectorySample& s);
   void metrics(const MetricsSample& s);
+  void plan(const PlanSample& s);
   void summary(const RunSummary& s);
   const std::string& dir() const { return dir_; }
 
@@ -82,6 +101,7 @@ class RunRecorder {
   std::string dir_;
   std::ofstream trajectory_;
   std::ofstream metrics_;
+  std::ofstream plans_;
 };
 
 }  // namespace gmmx

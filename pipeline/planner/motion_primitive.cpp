@@ -161,6 +161,12 @@ std::vector<LibrarySpec> table_one_libraries() {
   return {{1, 1.0, +1.0, 3, 5}, {2, 2.0, +1.0, 3, 5}, {3, 1.0, -1.0, 3, 5}, {4, 2.0, -1.0, 3, 5}, {5, 1.0, 0.0, 1, 5}};
 }
 
+std::vector<LibrarySpec> default_libraries() {
+  std::vector<LibrarySpec> libs = table_one_libraries();
+  libs.insert(libs.end() - 1, LibrarySpec{6, 1.0, 0.0, 2, 1});  // omega = -Omega_max, +Omega_max; v = 0
+  return libs;
+}
+
 void PrimitiveLibraryConfig::validate() const {
   auto positive = [](double v, const char* name) {
     if (!std::isfinite(v) || v <= 0.0)

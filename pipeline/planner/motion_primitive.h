@@ -93,7 +93,7 @@ class MotionPrimitive {
 struct LibrarySpec {
   int id = 1;                    ///< MPL ID of Table I
   double duration_factor = 1.0;  ///< duration = factor * tau (Table I: tau or 2 tau)
-  double x_direction = 1.0;      ///< +1: along x_B, -1: along -x_B, 0: v_z only (MPL 5)
+  double x_direction = 1.0;      ///< +1: along x_B, -1: along -x_B, 0: v_z only (MPL 5) or turning in place (MPL 6)
   int n_omega = 3;               ///< N_omega: yaw rates evenly spaced over [-Omega_max, Omega_max]
   int n_vz = 5;                  ///< N_z: vertical velocities evenly spaced over [-V_z,max, V_z,max]
 };
@@ -101,6 +101,16 @@ struct LibrarySpec {
 /// Table I of the paper: MPLs 1-4 (v_x for tau and 2 tau, forward and backward, 3 omega x 5 v_z) and
 /// MPL 5 (v_z only, 5 primitives): 65 primitives.
 std::vector<LibrarySpec> table_one_libraries();
+
+/// gmmx's default: Table I plus MPL 6, turning in place at -Omega_max and +Omega_max for tau (2
+/// primitives, 67 in all), listed before MPL 5. Every horizontal primitive of Table I moves along the
+/// current heading, so a vehicle whose forward arcs leave the bounds and whose backward arcs reach a
+/// wall can only climb, sink or hover (seen in the SubT cave: hovering for 1400 s against a face of
+/// the bounds). Turning in place is as safe as hovering, and with a 360 deg LiDAR it sees the same
+/// (the planner's CSQMI ignores the endpoint's yaw), so its objective ties with hovering's and, being
+/// listed first, it wins the tie: a vehicle with nothing better to do turns, and the next round's
+/// arcs point elsewhere.
+std::vector<LibrarySpec> default_libraries();
 
 struct PrimitiveLibraryConfig {
   double tau_s = 3.0;              ///< base duration tau: the paper's value for all experiments (Table I)
@@ -110,7 +120,7 @@ struct PrimitiveLibraryConfig {
   double omega_max_radps = 0.5;    ///< Omega_max (Eq. 7): 0.5 rad/s turns 86 deg over tau, a visible arc at the LiDAR's 5 m range
   double replan_period_s = 1.0;    ///< one planning round: the stopping primitive starts this long after the primitive (Sec. V-A)
   double stop_duration_s = 3.0;    ///< duration of a stopping primitive: tau, gentle braking from V_max (peak deceleration ~0.6 m/s^2)
-  std::vector<LibrarySpec> libraries = table_one_libraries();
+  std::vector<LibrarySpec> libraries = default_libraries();
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;
@@ -135,7 +145,7 @@ struct Candidate {
   double stopping_path_duration_s() const { return stop_offset_s + stopping.duration_s(); }
 };
 
-/// X_act from `start`: every library of cfg, in order (65 candidates with Table I).
+/// X_act from `start`: every library of cfg, in order (65 candidates with Table I, 67 by default).
 std::vector<Candidate> build_action_space(const State& start, const PrimitiveLibraryConfig& cfg);
 
 }  // namespace gmmx::planner

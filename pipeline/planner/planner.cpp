@@ -91,11 +91,13 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& c, doub
 
 namespace {
 
-/// The memory's configuration for a (validated) planner: it must cover wherever the vehicle may fly.
+/// The memory's configuration for a (validated) planner: it must cover wherever the vehicle may fly,
+/// and, when paths are kept inside the bounds, no more: a geodesic path through the margin would pull
+/// the vehicle against a face of the bounds it may not cross.
 FrontierMemoryConfig memory_config(const PlannerConfig& c) {
   FrontierMemoryConfig m = c.global_frontiers;
-  m.margin_m = std::max(m.margin_m, c.travel_margin_m);
-  m.margin_z_m = std::max(m.margin_z_m, c.travel_margin_z_m);
+  m.margin_m = c.keep_inside_bounds ? c.travel_margin_m : std::max(m.margin_m, c.travel_margin_m);
+  m.margin_z_m = c.keep_inside_bounds ? c.travel_margin_z_m : std::max(m.margin_z_m, c.travel_margin_z_m);
   return m;
 }
 
@@ -170,14 +172,18 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
         if (s.feasible) feasible.push_back(i);
       }
     }
-    // Alg. 1 line 7: I at the endpoints of the feasible candidates.
+    // Alg. 1 line 7: I at the endpoints of the feasible candidates. The beam subset spans 360 deg
+    // of azimuth, as the LiDAR does, so the endpoint's yaw is left out (0): rotating the subset
+    // would only shift its sampling phase, and endpoints at the same place that see the same
+    // (hovering, turning in place) get the same I.
     if (!feasible.empty()) {
       std::vector<float> endpoints;
       endpoints.reserve(4 * feasible.size());
       for (std::size_t i : feasible) {
         const MotionPrimitive& p = result.candidates[i].primitive;
         const Eigen::Vector4d end = p.derivative(0, p.duration_s());
-        for (int a = 0; a < 4; ++a) endpoints.push_back(static_cast<float>(end[a]));
+        for (int a = 0; a < 3; ++a) endpoints.push_back(static_cast<float>(end[a]));
+        endpoints.push_back(0.0f);
       }
       const std::size_t cells = grid.spec.cell_count();
       const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
