@@ -362,16 +362,29 @@ struct Explorer::State {
       rt::ScopedTimer timer(&runtime.profiler(), "map.split");
       rays = scan_rays(frame, static_cast<float>(cfg.mapping.r_max_m));
     }
-    {
-      rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
-      entropy.insert_rays(runtime, rays.batch());
-    }
     ledger.record("raw", MessageKind::RawScan, link::raw_scan_message_bytes(static_cast<std::size_t>(frame.points.cols())), t);
-
-    if (cfg.mode == MapMode::Mcg)
-      map_mcg(frame, rays);
-    else
-      map_og(frame, rays);
+    // The evaluation's metrics grid and the map share nothing but the rays: the metrics update runs
+    // as a task beside the mapping (each is deterministic on its own, so step mode stays so).
+    runtime.threads().run([&] {
+      tbb::task_group tasks;
+      tasks.run([&] {
+        rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
+        entropy.insert_rays(runtime, rays.batch());
+      });
+      try {
+        if (cfg.mode == MapMode::Mcg)
+          map_mcg(frame, rays);
+        else
+          map_og(frame, rays);
+      } catch (...) {
+        try {
+          tasks.wait();
+        } catch (...) {
+        }
+        throw;
+      }
+      tasks.wait();
+    });
     ++summary.frames;
 
     if (recorder)
