@@ -112,21 +112,29 @@ void BM_SubmapBruteForce(benchmark::State& state, rt::RuntimeOptions options) {
 
 void BM_RecenterReconstruct(benchmark::State& state, rt::RuntimeOptions options, double sample_ratio) {
   rt::Runtime runtime(options);
-  const GmmMap map = make_map(200, 2);
+  const GmmMap map = make_map(200, 2, SubmapCandidates::KeyframeOrigins);  // the library default
   ReconstructionOptions ro;
   ro.sample_ratio = sample_ratio;
+  // Keyframe 100 sits where the walk piles up against the area's +x clamp: the densest part of the
+  // map. Every iteration moves the grid 1 m along -x from the same reconstructed state (restored with
+  // the timer paused), so each timed recenter fills the slab x in [c - 11, c - 10) m, 55 keyframes
+  // around it. (Alternating +1 m and back, as before, timed an empty +x slab every other iteration.)
   const Eigen::Vector3d centre = map.keyframes()[100].T_W_S.translation();
-  LocalGrid grid(LocalGridConfig{}, centre);
-  reconstruct_region(runtime, map, grid);
-  std::size_t samples = 0, cells = 0;
-  bool forward = true;
+  LocalGrid start(LocalGridConfig{}, centre);
+  reconstruct_region(runtime, map, start);
+  LocalGrid grid = start;
+  std::size_t samples = 0, cells = 0, keyframes = 0;
   for (auto _ : state) {
-    const auto novel = grid.recenter(centre + Eigen::Vector3d(forward ? 1.0 : 0.0, 0.0, 0.0));
+    state.PauseTiming();
+    grid = start;
+    state.ResumeTiming();
+    const auto novel = grid.recenter(centre - Eigen::Vector3d(1.0, 0.0, 0.0));
     const auto st = reconstruct_novel_boxes(runtime, map, grid, novel, ro);
     samples = st.samples_occupied + st.samples_free;
     cells = st.cells_free + st.cells_occupied;
-    forward = !forward;
+    keyframes = st.keyframes;
   }
+  state.counters["keyframes"] = double(keyframes);
   state.counters["samples"] = double(samples);
   state.counters["cell_updates"] = double(cells);
   state.counters["recenters/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);

@@ -16,6 +16,12 @@ namespace gmmx::fallback {
 void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::RayGrid& grid,
                    std::span<const rt::CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks);
 
+/// Pass 1 for rays made of GMM samples (rt::SampleRays): each task draws its components' samples in
+/// small chunks (fallback::sample_component_range, the very points gmm_sample writes) and traces them
+/// at once, so the samples are never stored. Same marks as gmm_sample + raytrace_mark.
+void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+                           float max_range_m, std::vector<std::uint32_t>& marks);
+
 /// Applies marks to the arrays and returns (cells free, cells occupied).
 rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
                                  const rt::LogOddsParams& params);

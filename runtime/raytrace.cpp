@@ -1,6 +1,7 @@
 #include "runtime/raytrace.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -11,11 +12,13 @@
 
 namespace gmmx::rt {
 
-#ifdef GMMX_HAVE_OPENCL
-// runtime/raytrace_cl.cpp
+// runtime/raytrace_cl.cpp and runtime/gmm_sample_cl.cpp (built with OpenCL only; without it, the
+// device lambdas that call them are never invoked, so never emitted).
 void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
                  std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks);
-#endif
+namespace detail {
+void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float> out);
+}  // namespace detail
 
 LogOddsParams LogOddsParams::from_probabilities(double p_hit, double p_miss, double p_clamp_min, double p_clamp_max) {
   const bool ok = std::isfinite(p_hit) && std::isfinite(p_miss) && std::isfinite(p_clamp_min) &&
@@ -29,6 +32,21 @@ LogOddsParams LogOddsParams::from_probabilities(double p_hit, double p_miss, dou
   auto logit = [](double p) { return static_cast<float>(std::log(p / (1.0 - p))); };
   return LogOddsParams{logit(p_hit), logit(p_miss), logit(p_clamp_min), logit(p_clamp_max)};
 }
+
+namespace {
+
+/// No NaN or Inf: an exponent field of all ones. An integer OR over the bits, which vectorises
+/// (a loop of std::isfinite with an early exit does not; it was 5% of a reconstruction).
+bool all_finite(std::span<const float> v) {
+  std::uint32_t bad = 0;
+  for (float x : v) {
+    const auto bits = std::bit_cast<std::uint32_t>(x);
+    bad |= (bits & 0x7f800000u) == 0x7f800000u ? 1u : 0u;
+  }
+  return bad == 0;
+}
+
+}  // namespace
 
 void validate_raytrace(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options) {
   if (!(grid.resolution_m > 0.0f) || !std::isfinite(grid.resolution_m)) {
@@ -63,12 +81,8 @@ void validate_raytrace(const RayBatch& batch, const RayGrid& grid, const Raytrac
     }
     if (!std::is_sorted(gb.begin(), gb.end())) throw std::invalid_argument("raytrace: group_begin is not ascending");
   }
-  for (float v : batch.origins_m) {
-    if (!std::isfinite(v)) throw std::invalid_argument("raytrace: non-finite sensor origin");
-  }
-  for (float v : batch.endpoints_m) {
-    if (!std::isfinite(v)) throw std::invalid_argument("raytrace: non-finite end point");
-  }
+  if (!all_finite(batch.origins_m)) throw std::invalid_argument("raytrace: non-finite sensor origin");
+  if (!all_finite(batch.endpoints_m)) throw std::invalid_argument("raytrace: non-finite end point");
   if (options.boxes.size() > kMaxRaytraceBoxes) {
     throw std::invalid_argument("raytrace: at most " + std::to_string(kMaxRaytraceBoxes) + " target boxes, got " +
                                 std::to_string(options.boxes.size()));
@@ -84,17 +98,33 @@ struct Prepared {
   std::span<const std::uint32_t> group_begin;
 };
 
-Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options) {
-  validate_raytrace(batch, grid, options);
-  Prepared p;
+std::vector<CellBox> clipped_boxes(const RayGrid& grid, const RaytraceOptions& options) {
+  std::vector<CellBox> boxes;
   if (options.boxes.empty()) {
-    p.boxes.push_back(grid.whole());
+    boxes.push_back(grid.whole());
   } else {
     for (const CellBox& b : options.boxes) {
       CellBox c{b.lo.cwiseMax(0), b.hi.cwiseMin(grid.dims)};
-      if (!c.empty()) p.boxes.push_back(c);
+      if (!c.empty()) boxes.push_back(c);
     }
   }
+  return boxes;
+}
+
+void validate_insert(const RayGrid& grid, RayGridArrays arrays, const LogOddsParams& params) {
+  if (grid.cell_count() > 0 && (arrays.log_odds == nullptr || arrays.observed == nullptr)) {
+    throw std::invalid_argument("raytrace_insert: null log-odds or observed array");
+  }
+  if (!(params.clamp_min <= 0.0f && params.clamp_max >= 0.0f && params.clamp_min < params.clamp_max) ||
+      !std::isfinite(params.hit) || !std::isfinite(params.miss)) {
+    throw std::invalid_argument("raytrace_insert: log-odds clamps must satisfy clamp_min <= 0 <= clamp_max, finite increments");
+  }
+}
+
+Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options) {
+  validate_raytrace(batch, grid, options);
+  Prepared p;
+  p.boxes = clipped_boxes(grid, options);
   const std::size_t n = batch.ray_count();
   if (!batch.group_begin.empty()) {
     p.group_begin = batch.group_begin;
@@ -103,6 +133,35 @@ Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptio
     p.group_begin = p.group_storage;
   }  // else one origin per ray: empty group_begin
   return p;
+}
+
+/// Pass 1 by mark_cl(ctx, marks) on the device or mark_cpu(marks) on the CPU, then pass 2 on the
+/// host, where the grid lives (kernels/raytrace.cl). The apply cannot throw, so a device failure
+/// never leaves a half-applied batch behind.
+template <class MarkCl, class MarkCpu>
+RaytraceStats mark_and_apply(Runtime& runtime, const char* kernel, const RayGrid& grid, RayGridArrays arrays,
+                             const LogOddsParams& params, MarkCl&& mark_cl, MarkCpu&& mark_cpu) {
+  RaytraceStats stats;
+  std::vector<std::uint32_t> marks;
+  runtime.dispatch(
+      kernel,
+      [&](ClContext& ctx) {
+#ifdef GMMX_HAVE_OPENCL
+        mark_cl(ctx, marks);
+        runtime.threads().run([&] { stats = fallback::raytrace_apply(marks, grid, arrays, params); });
+#else
+        (void)ctx;
+        (void)mark_cl;
+        throw std::runtime_error("built without OpenCL");
+#endif
+      },
+      [&](const ThreadBudget& budget) {
+        budget.run([&] {
+          mark_cpu(marks);
+          stats = fallback::raytrace_apply(marks, grid, arrays, params);
+        });
+      });
+  return stats;
 }
 
 }  // namespace
@@ -127,36 +186,65 @@ void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid,
 
 RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options) {
-  if (grid.cell_count() > 0 && (arrays.log_odds == nullptr || arrays.observed == nullptr)) {
-    throw std::invalid_argument("raytrace_insert: null log-odds or observed array");
-  }
-  if (!(params.clamp_min <= 0.0f && params.clamp_max >= 0.0f && params.clamp_min < params.clamp_max) ||
-      !std::isfinite(params.hit) || !std::isfinite(params.miss)) {
-    throw std::invalid_argument("raytrace_insert: log-odds clamps must satisfy clamp_min <= 0 <= clamp_max, finite increments");
-  }
+  validate_insert(grid, arrays, params);
   const Prepared p = prepare(batch, grid, options);
-  RaytraceStats stats;
-  std::vector<std::uint32_t> marks;
-  runtime.dispatch(
-      "raytrace",
-      [&](ClContext& ctx) {
-#ifdef GMMX_HAVE_OPENCL
-        // Pass 1 on the device; pass 2 on the host, where the grid lives (kernels/raytrace.cl). The
-        // apply cannot throw, so a device failure never leaves a half-applied batch behind.
+  RaytraceStats stats = mark_and_apply(
+      runtime, "raytrace", grid, arrays, params,
+      [&](ClContext& ctx, std::vector<std::uint32_t>& marks) {
         raytrace_cl(ctx, batch, p.group_begin, grid, p.boxes, options.max_range_m, marks);
-        runtime.threads().run([&] { stats = fallback::raytrace_apply(marks, grid, arrays, params); });
-#else
-        (void)ctx;
-        throw std::runtime_error("built without OpenCL");
-#endif
       },
-      [&](const ThreadBudget& budget) {
-        budget.run([&] {
-          fallback::raytrace_mark(batch, p.group_begin, grid, p.boxes, options.max_range_m, marks);
-          stats = fallback::raytrace_apply(marks, grid, arrays, params);
-        });
+      [&](std::vector<std::uint32_t>& marks) {
+        fallback::raytrace_mark(batch, p.group_begin, grid, p.boxes, options.max_range_m, marks);
       });
   stats.rays = batch.ray_count();
+  return stats;
+}
+
+RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, const RayGrid& grid, RayGridArrays arrays,
+                                      const LogOddsParams& params, const RaytraceOptions& options) {
+  validate_insert(grid, arrays, params);
+  const SampleBatch& sb = rays.samples;
+  const std::size_t n = sb.sample_count(), m = sb.component_count();
+  validate_sample_batch(sb, 3 * n);
+  if (rays.origins_m.size() % 3 != 0) throw std::invalid_argument("raytrace_insert_samples: origins_m must hold 3 floats per origin");
+  if (rays.origin_of.size() != m || rays.occupied_of.size() != m) {
+    throw std::invalid_argument("raytrace_insert_samples: origin_of and occupied_of need one entry per component");
+  }
+  for (std::uint32_t o : rays.origin_of) {
+    if (o >= rays.origins_m.size() / 3) throw std::invalid_argument("raytrace_insert_samples: origin index out of range");
+  }
+  if (n > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max())) {
+    throw std::invalid_argument("raytrace_insert_samples: more than 2^31 - 1 rays in one batch");
+  }
+  // The grid, origin and option checks of validate_raytrace (the end points are not drawn yet; they
+  // are finite because the validated factors are).
+  RayBatch shape;
+  shape.origins_m = rays.origins_m;
+  validate_raytrace(shape, grid, options);
+  const std::vector<CellBox> boxes = clipped_boxes(grid, options);
+  RaytraceStats stats = mark_and_apply(
+      runtime, "raytrace_samples", grid, arrays, params,
+      [&](ClContext& ctx, std::vector<std::uint32_t>& marks) {
+        // Draw on the device into a host buffer, then pass 1 on the device as in raytrace_insert.
+        std::vector<float> ends(3 * n);
+        detail::gmm_sample_opencl(ctx, sb, ends);
+        std::vector<float> origins(3 * m);
+        std::vector<std::uint8_t> occupied(n);
+        for (std::size_t c = 0; c < m; ++c) {
+          std::copy_n(rays.origins_m.data() + 3 * std::size_t{rays.origin_of[c]}, 3, origins.data() + 3 * c);
+          std::fill(occupied.begin() + sb.offsets[c], occupied.begin() + sb.offsets[c + 1], rays.occupied_of[c] != 0 ? 1 : 0);
+        }
+        RayBatch batch;
+        batch.origins_m = origins;
+        batch.endpoints_m = ends;
+        batch.occupied = occupied;
+        batch.group_begin = sb.offsets;
+        raytrace_cl(ctx, batch, sb.offsets, grid, boxes, options.max_range_m, marks);
+      },
+      [&](std::vector<std::uint32_t>& marks) {
+        fallback::raytrace_mark_samples(rays, grid, boxes, options.max_range_m, marks);
+      });
+  stats.rays = n;
   return stats;
 }
 

@@ -29,6 +29,8 @@
 
 #include <Eigen/Core>
 
+#include "runtime/gmm_sample.h"
+
 namespace gmmx::rt {
 
 class Runtime;
@@ -91,6 +93,18 @@ struct RaytraceOptions {
   float max_range_m = -1.0f;
 };
 
+/// Rays made of GMM samples (the reconstruction's, Sec. IV-B): sample j of component m of `samples`
+/// (runtime/gmm_sample.h) is the end point of a ray from origin origin_of[m], an occupied sample iff
+/// occupied_of[m] != 0. Equivalent to gmm_sample into a buffer and a RayBatch with group_begin =
+/// samples.offsets and one origin per component; the CPU draws and traces in one pass, never
+/// storing the samples.
+struct SampleRays {
+  SampleBatch samples;
+  std::span<const float> origins_m;           ///< 3 floats per origin, world
+  std::span<const std::uint32_t> origin_of;   ///< per component: index into origins_m / 3
+  std::span<const std::uint8_t> occupied_of;  ///< per component: nonzero = occupied samples
+};
+
 /// Log-odds increments and clamps of the inverse sensor model (all in log-odds units).
 struct LogOddsParams {
   float hit = 0.84729785f;        ///< logit(0.7), OctoMap's prob_hit
@@ -135,5 +149,10 @@ void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid,
 /// Pass 1 + pass 2: traces the batch and applies the updates to the arrays.
 RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options = {});
+
+/// raytrace_insert for rays made of GMM samples. Throws std::invalid_argument on a malformed sample
+/// batch (validate_sample_batch), origin indices out of range or per-component spans of the wrong size.
+RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, const RayGrid& grid, RayGridArrays arrays,
+                                      const LogOddsParams& params, const RaytraceOptions& options = {});
 
 }  // namespace gmmx::rt

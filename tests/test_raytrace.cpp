@@ -13,6 +13,7 @@
 
 #include "pipeline/map/local_grid.h"
 #include "reference/raytrace_reference.h"
+#include "runtime/gmm_sample.h"
 #include "runtime/raytrace.h"
 #include "runtime/runtime.h"
 #include "support/test_support.h"
@@ -328,6 +329,84 @@ TEST_P(Raytrace, BitwiseEqualAcrossBackendsAndThreadCounts) {
   std::size_t known = 0;
   for (auto v : ob) known += v;
   EXPECT_GT(known, 50000u);
+}
+
+TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
+  // raytrace_insert_samples (CPU: drawn and traced in one pass) gives bitwise the grid of
+  // gmm_sample into a buffer + raytrace_insert on the same backend (the CPU reference on 1 thread),
+  // with and without boxes and a maximum range. (Sampling parity across backends: test_gmm_sample.)
+  Philox rng(21);
+  const Eigen::Vector3f origins[3] = {{0.1f, -0.2f, 0.05f}, {1.3f, 0.4f, -0.1f}, {-0.7f, 0.9f, 0.2f}};
+  std::vector<float> factors, origin_xyz;
+  std::vector<std::uint64_t> keys;
+  std::vector<std::uint32_t> offsets{0}, origin_of;
+  std::vector<std::uint8_t> occupied_of;
+  for (const auto& o : origins) origin_xyz.insert(origin_xyz.end(), {o.x(), o.y(), o.z()});
+  for (std::uint32_t m = 0; m < 40; ++m) {
+    GaussianComponent c{};
+    const Eigen::Vector3f d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.3f, 0.3f));
+    const std::uint32_t o = m % 3;
+    c.set_mean(origins[o] + rng.uniform(0.5f, 4.0f) * d.normalized());
+    c.set_cov(Eigen::Matrix3f::Identity() * rng.uniform(0.005f, 0.05f));
+    rt::append_sample_factors(c, factors);
+    keys.push_back((std::uint64_t{m} << 32) | m);
+    offsets.push_back(offsets.back() + 50 + 37 * (m % 5));  // uneven counts across lane groups
+    origin_of.push_back(o);
+    occupied_of.push_back(m % 4 != 0 ? 1 : 0);
+  }
+  const rt::SampleBatch sb{factors, keys, offsets, 5};
+  const std::array<rt::CellBox, 2> two = {rt::CellBox{{0, 0, 0}, {9, 20, 14}}, rt::CellBox{{9, 4, 3}, {24, 12, 9}}};
+  rt::RuntimeOptions one;
+  one.backend = rt::BackendChoice::Cpu;
+  one.threads = 1;
+  rt::Runtime cpu1(one);
+  rt::Runtime runtime(GetParam().options);
+  const rt::RayGrid g = test_grid();
+  const rt::LogOddsParams params;
+  for (int variant = 0; variant < 3; ++variant) {
+    rt::RaytraceOptions opt;
+    if (variant >= 1) opt.boxes = two;
+    if (variant == 2) opt.max_range_m = 2.0f;
+    // Reference: the samples drawn into a buffer, traced as a grouped batch.
+    rt::Runtime& ref = GetParam().options.backend == rt::BackendChoice::Cpu ? cpu1 : runtime;
+    std::vector<float> ends(3 * sb.sample_count());
+    rt::gmm_sample(ref, sb, ends);
+    std::vector<float> per_component(3 * origin_of.size());
+    std::vector<std::uint8_t> occ(sb.sample_count());
+    for (std::size_t m = 0; m < origin_of.size(); ++m) {
+      for (int a = 0; a < 3; ++a) per_component[3 * m + a] = origin_xyz[3 * origin_of[m] + a];
+      for (std::uint32_t i = offsets[m]; i < offsets[m + 1]; ++i) occ[i] = occupied_of[m];
+    }
+    rt::RayBatch batch;
+    batch.origins_m = per_component;
+    batch.endpoints_m = ends;
+    batch.occupied = occ;
+    batch.group_begin = offsets;
+    std::vector<float> lo_ref(g.cell_count(), 0.0f), lo(g.cell_count(), 0.0f);
+    std::vector<std::uint8_t> ob_ref(g.cell_count(), 0), ob(g.cell_count(), 0);
+    const auto st_ref = rt::raytrace_insert(ref, batch, g, {lo_ref.data(), ob_ref.data()}, params, opt);
+    const rt::SampleRays rays{sb, origin_xyz, origin_of, occupied_of};
+    const auto st = rt::raytrace_insert_samples(runtime, rays, g, {lo.data(), ob.data()}, params, opt);
+    EXPECT_EQ(ob, ob_ref) << "variant " << variant;
+    EXPECT_EQ(lo, lo_ref) << "variant " << variant;
+    EXPECT_EQ(st.rays, st_ref.rays);
+    EXPECT_EQ(st.cells_free, st_ref.cells_free);
+    EXPECT_EQ(st.cells_occupied, st_ref.cells_occupied);
+    EXPECT_GT(st.cells_free, 100u);
+    EXPECT_GT(st.cells_occupied, 20u);
+  }
+  // Malformed per-component spans and origin indices are refused.
+  std::vector<float> lo(g.cell_count()), dummy_origin{0, 0, 0};
+  std::vector<std::uint8_t> ob(g.cell_count());
+  std::vector<std::uint32_t> bad_origin = origin_of;
+  bad_origin[3] = 3;
+  EXPECT_THROW(rt::raytrace_insert_samples(runtime, rt::SampleRays{sb, origin_xyz, bad_origin, occupied_of}, g,
+                                           {lo.data(), ob.data()}, params),
+               std::invalid_argument);
+  const std::vector<std::uint8_t> short_occ(occupied_of.begin(), occupied_of.end() - 1);
+  EXPECT_THROW(rt::raytrace_insert_samples(runtime, rt::SampleRays{sb, origin_xyz, origin_of, short_occ}, g,
+                                           {lo.data(), ob.data()}, params),
+               std::invalid_argument);
 }
 
 TEST_P(Raytrace, RejectsBadInput) {

@@ -57,14 +57,11 @@ std::vector<std::uint32_t> support_proportional_counts(const Gmm& gmm, std::size
   return apportion(masses, total);
 }
 
-SampleSet sample_gmms_with_counts(rt::Runtime& runtime, std::span<const SampleSource> sources,
-                                  std::span<const std::vector<std::uint32_t>> counts, std::uint64_t seed) {
+SamplePlan plan_samples(std::span<const SampleSource> sources, std::span<const std::vector<std::uint32_t>> counts) {
   if (counts.size() != sources.size()) throw std::invalid_argument("sample_gmms: one count vector per source needed");
-  std::vector<float> factors;
-  std::vector<std::uint64_t> keys;
-  std::vector<std::uint32_t> offsets{0};
-  SampleSet set;
-  set.offsets.push_back(0);
+  SamplePlan plan;
+  plan.offsets.push_back(0);
+  plan.source_offsets.push_back(0);
   std::uint64_t n = 0;
   for (std::size_t s = 0; s < sources.size(); ++s) {
     const Gmm* g = sources[s].gmm;
@@ -74,17 +71,26 @@ SampleSet sample_gmms_with_counts(rt::Runtime& runtime, std::span<const SampleSo
                                   " components but " + std::to_string(counts[s].size()) + " counts");
     for (std::size_t m = 0; m < g->size(); ++m) {
       if (counts[s][m] == 0) continue;  // no factor needed (and a degenerate unused component is fine)
-      rt::append_sample_factors(g->components[m], factors);
-      keys.push_back((sources[s].stream << 32) | static_cast<std::uint64_t>(m));
+      rt::append_sample_factors(g->components[m], plan.factors);
+      plan.keys.push_back((sources[s].stream << 32) | static_cast<std::uint64_t>(m));
       n += counts[s][m];
       if (n > 0xffffffffu) throw std::invalid_argument("sample_gmms: more than 2^32 - 1 samples");
-      offsets.push_back(static_cast<std::uint32_t>(n));
+      plan.offsets.push_back(static_cast<std::uint32_t>(n));
+      plan.source_of.push_back(static_cast<std::uint32_t>(s));
     }
-    set.offsets.push_back(static_cast<std::uint32_t>(n));
+    plan.source_offsets.push_back(static_cast<std::uint32_t>(n));
   }
+  return plan;
+}
+
+SampleSet sample_gmms_with_counts(rt::Runtime& runtime, std::span<const SampleSource> sources,
+                                  std::span<const std::vector<std::uint32_t>> counts, std::uint64_t seed) {
+  SamplePlan plan = plan_samples(sources, counts);
+  SampleSet set;
+  const std::size_t n = plan.offsets.back();
   set.points.resize(3, static_cast<Eigen::Index>(n));
-  rt::SampleBatch batch{factors, keys, offsets, seed};
-  rt::gmm_sample(runtime, batch, std::span<float>(set.points.data(), 3 * n));
+  rt::gmm_sample(runtime, plan.batch(seed), std::span<float>(set.points.data(), 3 * n));
+  set.offsets = std::move(plan.source_offsets);
   return set;
 }
 

@@ -19,6 +19,7 @@
 
 #include "pipeline/gmm.h"
 #include "pipeline/types.h"
+#include "runtime/gmm_sample.h"
 
 namespace gmmx {
 
@@ -49,6 +50,22 @@ struct SampleSet {
   Points points;
   std::vector<std::uint32_t> offsets;  ///< sources + 1
 };
+
+/// The sampling kernel's inputs for counts[s][m] samples of component m of source s (components
+/// with a zero count left out), and where each planned component and source lands in the output.
+struct SamplePlan {
+  std::vector<float> factors;                 ///< rt::kSampleFactorStride per planned component
+  std::vector<std::uint64_t> keys;            ///< (stream << 32) | m
+  std::vector<std::uint32_t> offsets;         ///< planned components + 1
+  std::vector<std::uint32_t> source_of;       ///< per planned component: its source
+  std::vector<std::uint32_t> source_offsets;  ///< sources + 1: samples of source s are [so[s], so[s + 1])
+
+  rt::SampleBatch batch(std::uint64_t seed) const { return rt::SampleBatch{factors, keys, offsets, seed}; }
+};
+
+/// Throws std::invalid_argument on a count vector per source missing or of the wrong size, a null
+/// mixture, a non-finite or non-positive-definite component with samples, or over 2^32 - 1 samples.
+SamplePlan plan_samples(std::span<const SampleSource> sources, std::span<const std::vector<std::uint32_t>> counts);
 
 /// Draws `total` samples from one mixture (counts by support_proportional_counts).
 Points sample_gmm(rt::Runtime& runtime, const Gmm& gmm, std::size_t total, std::uint64_t seed, std::uint64_t stream = 0);

@@ -158,23 +158,21 @@ std::vector<NovelBox> LocalGrid::recenter(const Eigen::Vector3d& position_W) {
   const CellBox old_keys{origin_key_, origin_key_ + dims};
   const CellBox new_keys{new_key, new_key + dims};
 
-  // Copy the overlap into the back buffers (row memcpy along x), unknown elsewhere.
-  log_odds_back_.assign(spec_.cell_count(), 0.0f);
-  observed_back_.assign(spec_.cell_count(), 0);
-  const Eigen::Vector3i ilo = new_keys.lo.cwiseMax(old_keys.lo), ihi = new_keys.hi.cwiseMin(old_keys.hi);
-  if ((ilo.array() < ihi.array()).all()) {
-    const std::size_t row = static_cast<std::size_t>(ihi.x() - ilo.x());
-    for (int kz = ilo.z(); kz < ihi.z(); ++kz) {
-      for (int ky = ilo.y(); ky < ihi.y(); ++ky) {
-        const std::size_t src = spec_.linear(ilo.x() - origin_key_.x(), ky - origin_key_.y(), kz - origin_key_.z());
-        const std::size_t dst = spec_.linear(ilo.x() - new_key.x(), ky - new_key.y(), kz - new_key.z());
-        std::memcpy(log_odds_back_.data() + dst, log_odds_.data() + src, row * sizeof(float));
-        std::memcpy(observed_back_.data() + dst, observed_.data() + src, row);
-      }
-    }
+  // Keep the overlap in place: a whole-cell shift is one constant offset D in the linear layout
+  // (cell c of the new grid is cell c + shift of the old one, linear index + D), so one memmove of
+  // the arrays by D puts every overlap cell where it belongs. Everything else, which is exactly
+  // b_{t+1} \ b_t, holds stale cells afterwards and is reset below.
+  const Eigen::Vector3i shift = new_key - origin_key_;
+  const bool overlap = (shift.array().abs() < dims.array()).all();
+  if (overlap) {
+    const std::ptrdiff_t D = static_cast<std::ptrdiff_t>(shift.x()) +
+                             static_cast<std::ptrdiff_t>(dims.x()) *
+                                 (static_cast<std::ptrdiff_t>(shift.y()) + static_cast<std::ptrdiff_t>(dims.y()) * shift.z());
+    const std::size_t n = spec_.cell_count() - static_cast<std::size_t>(D < 0 ? -D : D);
+    const std::size_t src = D > 0 ? static_cast<std::size_t>(D) : 0, dst = D < 0 ? static_cast<std::size_t>(-D) : 0;
+    std::memmove(log_odds_.data() + dst, log_odds_.data() + src, n * sizeof(float));
+    std::memmove(observed_.data() + dst, observed_.data() + src, n);
   }
-  log_odds_.swap(log_odds_back_);
-  observed_.swap(observed_back_);
   origin_key_ = new_key;
   update_spec();
 
@@ -184,6 +182,11 @@ std::vector<NovelBox> LocalGrid::recenter(const Eigen::Vector3d& position_W) {
     nb.cells = CellBox{k.lo - new_key, k.hi - new_key};
     nb.world = world_box(nb.cells);
     out.push_back(nb);
+  }
+  if (overlap) {
+    for (const NovelBox& nb : out) clear(nb.cells);
+  } else {
+    clear();
   }
   return out;
 }

@@ -75,7 +75,7 @@ class LocalGrid {
   const rt::LogOddsParams& log_odds_params() const { return params_; }
   float occupied_threshold_log_odds() const { return occupied_threshold_; }
 
-  /// Read-only view (valid until the next recenter, which swaps buffers).
+  /// Read-only view (its pointers stay valid; recenter shifts the cells in place).
   GridView view() const;
   std::span<float> log_odds() { return log_odds_; }
   std::span<const float> log_odds() const { return log_odds_; }
@@ -89,8 +89,9 @@ class LocalGrid {
   Box world_box(const CellBox& cells) const;
 
   /// Moves the grid so that its centre cell contains the new position: snaps to whole cells, keeps
-  /// the overlap of b_t and b_{t+1} (row memcpy), resets the rest to unknown and returns the novel
-  /// region b_{t+1} \ b_t as at most three disjoint non-empty boxes (Fig. 4b): first the cells
+  /// the overlap of b_t and b_{t+1} (one in-place memmove of the arrays: a whole-cell shift is a
+  /// constant linear offset), resets the rest to unknown and returns the novel region
+  /// b_{t+1} \ b_t as at most three disjoint non-empty boxes (Fig. 4b): first the cells
   /// outside b_t in x, then those inside in x but outside in y, then inside in x and y but outside in
   /// z. No move: empty. A move of more than the grid: one box, the whole grid. Throws
   /// std::invalid_argument on a non-finite position.
@@ -116,8 +117,8 @@ class LocalGrid {
   float occupied_threshold_ = 0.0f;
   GridSpec spec_;
   Eigen::Vector3i origin_key_ = Eigen::Vector3i::Zero();
-  std::vector<float> log_odds_, log_odds_back_;
-  std::vector<std::uint8_t> observed_, observed_back_;
+  std::vector<float> log_odds_;
+  std::vector<std::uint8_t> observed_;
 };
 
 /// b_new \ b_old for two key boxes of equal or different size, as at most three disjoint boxes in the

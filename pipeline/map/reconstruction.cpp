@@ -54,30 +54,36 @@ ReconstructionStats trace_sources(rt::Runtime& runtime, std::span<const TraceSou
     }
     if (!k.occupied->empty() || !k.free->empty()) ++stats.keyframes;
   }
-  const SampleSet samples = sample_gmms_with_counts(runtime, sources, counts, options.seed);
-  const std::size_t n = static_cast<std::size_t>(samples.points.cols());
-  if (n == 0) return stats;
-
+  // Drawn and traced in one kernel call: the CPU never stores the samples (runtime/raytrace.h).
+  const SamplePlan plan = plan_samples(sources, counts);
+  if (plan.offsets.back() == 0) return stats;
   std::vector<float> origins;
-  std::vector<std::uint32_t> groups;
-  std::vector<std::uint8_t> occupied(n, 0);
   origins.reserve(3 * keyframes.size());
-  groups.reserve(keyframes.size() + 1);
-  for (std::size_t k = 0; k < keyframes.size(); ++k) {
-    const Eigen::Vector3d& o = keyframes[k].origin_W;
-    origins.insert(origins.end(), {static_cast<float>(o.x()), static_cast<float>(o.y()), static_cast<float>(o.z())});
-    groups.push_back(samples.offsets[2 * k]);
-    for (std::uint32_t i = samples.offsets[2 * k]; i < samples.offsets[2 * k + 1]; ++i) occupied[i] = 1;
-    stats.samples_occupied += samples.offsets[2 * k + 1] - samples.offsets[2 * k];
-    stats.samples_free += samples.offsets[2 * k + 2] - samples.offsets[2 * k + 1];
+  for (const auto& k : keyframes) {
+    origins.insert(origins.end(), {static_cast<float>(k.origin_W.x()), static_cast<float>(k.origin_W.y()),
+                                   static_cast<float>(k.origin_W.z())});
   }
-  groups.push_back(static_cast<std::uint32_t>(n));
-  rt::RayBatch batch;
-  batch.origins_m = origins;
-  batch.endpoints_m = std::span<const float>(samples.points.data(), 3 * n);
-  batch.occupied = occupied;
-  batch.group_begin = groups;
-  const rt::RaytraceStats rs = grid.insert(runtime, batch, boxes, options.max_range_m);
+  // Source 2k is keyframe k's G (occupied samples), 2k + 1 its F (free samples).
+  std::vector<std::uint32_t> origin_of(plan.source_of.size());
+  std::vector<std::uint8_t> occupied_of(plan.source_of.size());
+  for (std::size_t c = 0; c < plan.source_of.size(); ++c) {
+    origin_of[c] = plan.source_of[c] / 2;
+    occupied_of[c] = plan.source_of[c] % 2 == 0 ? 1 : 0;
+  }
+  for (std::size_t k = 0; k < keyframes.size(); ++k) {
+    stats.samples_occupied += plan.source_offsets[2 * k + 1] - plan.source_offsets[2 * k];
+    stats.samples_free += plan.source_offsets[2 * k + 2] - plan.source_offsets[2 * k + 1];
+  }
+  rt::SampleRays rays;
+  rays.samples = plan.batch(options.seed);
+  rays.origins_m = origins;
+  rays.origin_of = origin_of;
+  rays.occupied_of = occupied_of;
+  rt::RaytraceOptions ro;
+  ro.boxes = boxes;
+  ro.max_range_m = options.max_range_m;
+  const rt::RaytraceStats rs =
+      rt::raytrace_insert_samples(runtime, rays, grid.ray_grid(), grid.arrays(), grid.log_odds_params(), ro);
   stats.cells_free = rs.cells_free;
   stats.cells_occupied = rs.cells_occupied;
   return stats;
