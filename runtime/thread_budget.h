@@ -10,6 +10,7 @@
 #include <utility>
 
 #include <tbb/task_arena.h>
+#include <tbb/task_group.h>
 
 namespace gmmx::rt {
 
@@ -27,6 +28,27 @@ class ThreadBudget {
   template <class F>
   decltype(auto) run(F&& f) const {
     return arena_->execute(std::forward<F>(f));
+  }
+
+  /// Runs `side` as one task in the arena while the calling thread runs `main` there (with one
+  /// thread, side runs after main); returns when both are done. An exception from main is rethrown
+  /// once side has finished (side's own is then dropped); otherwise side's exception, if any.
+  template <class Side, class Main>
+  void run_beside(Side&& side, Main&& main) const {
+    run([&] {
+      tbb::task_group tasks;
+      tasks.run([&] { side(); });
+      try {
+        main();
+      } catch (...) {
+        try {
+          tasks.wait();
+        } catch (...) {
+        }
+        throw;
+      }
+      tasks.wait();
+    });
   }
 
  private:

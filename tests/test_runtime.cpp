@@ -1,6 +1,9 @@
 // The runtime: backend parsing, environment overrides, selection and fallback, the thread budget,
 // the profiler, and embedded kernel sources.
+#include <atomic>
+#include <chrono>
 #include <cstdlib>
+#include <stdexcept>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -80,6 +83,29 @@ TEST(ThreadBudget, DefaultIsAtMostFourAndArenaHonoursIt) {
     tbb::parallel_for(0, 10000, [&](int) { seen.local() = 1; });
   });
   EXPECT_EQ(seen.size(), 1u) << "a budget of one thread ran work on several threads";
+}
+
+TEST(ThreadBudget, RunBesideRunsBothAndPropagatesErrorsAfterBothFinish) {
+  for (int threads : {1, 2}) {
+    const rt::ThreadBudget budget(threads);
+    std::atomic<int> side{0}, main{0};
+    budget.run_beside([&] { side = 1; }, [&] { main = 1; });
+    EXPECT_EQ(side.load() + main.load(), 2) << threads << " threads";
+    // main throws: the side task has finished when the exception arrives.
+    std::atomic<bool> side_done{false};
+    EXPECT_THROW(budget.run_beside(
+                     [&] {
+                       std::this_thread::sleep_for(std::chrono::milliseconds(20));
+                       side_done = true;
+                     },
+                     [] { throw std::runtime_error("main"); }),
+                 std::runtime_error);
+    EXPECT_TRUE(side_done.load()) << threads << " threads";
+    // side throws: wait() rethrows it after main.
+    std::atomic<bool> main_done{false};
+    EXPECT_THROW(budget.run_beside([] { throw std::logic_error("side"); }, [&] { main_done = true; }), std::logic_error);
+    EXPECT_TRUE(main_done.load()) << threads << " threads";
+  }
 }
 
 TEST(Profiler, ComputesCallsMeanAndP95) {

@@ -365,26 +365,17 @@ struct Explorer::State {
     ledger.record("raw", MessageKind::RawScan, link::raw_scan_message_bytes(static_cast<std::size_t>(frame.points.cols())), t);
     // The evaluation's metrics grid and the map share nothing but the rays: the metrics update runs
     // as a task beside the mapping (each is deterministic on its own, so step mode stays so).
-    runtime.threads().run([&] {
-      tbb::task_group tasks;
-      tasks.run([&] {
-        rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
-        entropy.insert_rays(runtime, rays.batch());
-      });
-      try {
-        if (cfg.mode == MapMode::Mcg)
-          map_mcg(frame, rays);
-        else
-          map_og(frame, rays);
-      } catch (...) {
-        try {
-          tasks.wait();
-        } catch (...) {
-        }
-        throw;
-      }
-      tasks.wait();
-    });
+    runtime.threads().run_beside(
+        [&] {
+          rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
+          entropy.insert_rays(runtime, rays.batch());
+        },
+        [&] {
+          if (cfg.mode == MapMode::Mcg)
+            map_mcg(frame, rays);
+          else
+            map_og(frame, rays);
+        });
     ++summary.frames;
 
     if (recorder)

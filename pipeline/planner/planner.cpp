@@ -5,8 +5,6 @@
 #include <stdexcept>
 #include <string>
 
-#include <tbb/task_group.h>
-
 #include "runtime/timer.h"
 
 namespace gmmx::planner {
@@ -196,20 +194,10 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
       for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
     }
   };
-  budget.run([&] {
-    tbb::task_group tasks;
-    if (use_memory) tasks.run(memory_work);
-    try {
-      grid_work();
-    } catch (...) {
-      try {
-        tasks.wait();
-      } catch (...) {
-      }
-      throw;
-    }
-    tasks.wait();
-  });
+  if (use_memory)
+    budget.run_beside(memory_work, grid_work);
+  else
+    grid_work();
   if (use_memory) {
     memory_.drop_given_up(grid.spec, frontiers_);
     result.global_frontier_cells = memory_.frontier_count();
