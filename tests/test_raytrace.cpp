@@ -176,6 +176,32 @@ TEST_P(Raytrace, MatchesBruteForceReference) {
   std::printf("checked %zu cells, %zu marked, %zu grazed (float decisions)\n", cells_checked, marked, ambiguous);
 }
 
+TEST_P(Raytrace, SmallBoxesMatchBruteForceReference) {
+  // Small boxes, far from the grid's edges (like a recenter's novel slabs), with and without max range.
+  rt::Runtime runtime(GetParam().options);
+  const rt::RayGrid g = test_grid();
+  Philox rng(17);
+  const std::array<rt::CellBox, 2> small = {rt::CellBox{{2, 3, 4}, {6, 9, 7}}, rt::CellBox{{10, 0, 0}, {12, 20, 14}}};
+  std::size_t marked = 0;
+  for (int round = 0; round < 36; ++round) {
+    const int kind = round % 6;
+    const Rays rays = make_rays(rng, g, kind, 40);
+    rt::RaytraceOptions opt;
+    opt.boxes = small;
+    opt.max_range_m = round % 2 == 1 ? 1.5f : -1.0f;
+    std::vector<std::uint32_t> marks;
+    rt::raytrace_mark(runtime, rays.batch(), g, opt, marks);
+    const auto ref = reference::raytrace_marks(rays.batch(), g, opt.boxes, opt.max_range_m, kGrazeEpsCells);
+    for (std::size_t i = 0; i < g.cell_count(); ++i) {
+      const std::uint8_t m = rt::mark_of(marks, i);
+      marked += m != 0;
+      ASSERT_EQ(m & ref.lower[i], ref.lower[i]) << "kind " << kind << " round " << round << " cell " << i;
+      ASSERT_EQ(m & ~ref.upper[i], 0) << "kind " << kind << " round " << round << " cell " << i;
+    }
+  }
+  EXPECT_GT(marked, 500u);  // not vacuous (816 marks over the 36 rounds)
+}
+
 TEST_P(Raytrace, GenericRaysMatchReferenceExactly) {
   // Random rays in general position never graze a voxel within kGrazeEpsCells except by chance, so
   // lower == upper almost everywhere and the kernel must reproduce the exact voxel set.
