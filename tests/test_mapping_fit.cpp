@@ -3,6 +3,7 @@
 // Eqs. (5)-(6), and the held-out likelihood on real Velodyne scans against scikit-learn's fit.
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -210,6 +211,37 @@ TEST_P(MappingFit, SyntheticScanGivesValidKeyframeGmms) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, MappingFit, ::testing::ValuesIn(test::backend_cases()), test::backend_case_name);
+
+// The CPU fit runs the split's blocks, the windows' loading and their EM loops
+// in parallel: the keyframe must not depend on how many threads did it.
+TEST(FitScanCpu, KeyframeIsBitIdenticalWhateverTheThreadCount) {
+  const Frame frame = mapping::synthetic_scan();  // 28.8k beams: several split blocks
+  mapping::MappingConfig cfg;
+  auto fit = [&](int threads) {
+    rt::RuntimeOptions o;
+    o.backend = rt::BackendChoice::Cpu;
+    o.threads = threads;
+    rt::Runtime runtime(o);
+    return mapping::fit_scan(runtime, frame, cfg);
+  };
+  auto same = [](const Gmm& a, const Gmm& b) {
+    if (a.support != b.support || a.size() != b.size()) return false;
+    for (std::size_t m = 0; m < a.size(); ++m)
+      if (std::memcmp(&a.components[m], &b.components[m], sizeof(GaussianComponent)) != 0) return false;
+    return true;
+  };
+  const auto one = fit(1);
+  for (int threads : {2, 3}) {
+    const auto r = fit(threads);
+    EXPECT_TRUE(same(one.occupied, r.occupied)) << threads << " threads";
+    EXPECT_TRUE(same(one.free, r.free)) << threads << " threads";
+    ASSERT_EQ(one.occupied_windows.size(), r.occupied_windows.size());
+    for (std::size_t w = 0; w < r.occupied_windows.size(); ++w)
+      EXPECT_EQ(one.occupied_windows[w].iterations, r.occupied_windows[w].iterations);
+    EXPECT_EQ(one.dropped_non_finite, r.dropped_non_finite);
+    EXPECT_EQ(one.dropped_zero_range, r.dropped_zero_range);
+  }
+}
 
 TEST(Merge, WeightsFollowEquationSixExactlyAndSumToOne) {
   Gmm a, b;

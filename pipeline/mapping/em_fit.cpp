@@ -2,6 +2,7 @@
 #include "pipeline/mapping/em_fit.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -11,8 +12,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Random123/philox.h>
-#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
 
 #include "runtime/em_step.h"
 
@@ -106,15 +107,27 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     }
   };
   update_d2();
-  // Running sums of D^2 in point order, in double. The pick is the first point whose running sum
-  // exceeds u * total: that point has D^2 > 0 (the sum rose there), and a binary search finds it
-  // because the running sums never decrease.
-  std::vector<double> prefix(n);
+  // D^2 sampling on sums in double over blocks of kSeedBlock consecutive points (each block summed
+  // in 8 lanes, then the lanes in a fixed tree; independent blocks pipeline, where one running sum
+  // over all points would be one chain of dependent additions). The pick is in the first block
+  // whose running block sum exceeds u * total: the running sum inside it (from the blocks before)
+  // rises above u * total at a point with D^2 > 0. If rounding leaves it short of the target, the
+  // block's last point with D^2 > 0 is taken. The result depends on nothing but the points and the
+  // draws.
+  constexpr std::size_t kLanes = 8;
+  constexpr std::size_t kSeedBlock = 8 * kLanes;
+  const std::size_t blocks = (n + kSeedBlock - 1) / kSeedBlock;
+  d2.resize(blocks * kSeedBlock, 0.0f);  // zero padding: adds nothing to the last block
+  std::vector<double> block_prefix(blocks);
   while (centres.size() < K) {
     double total = 0.0;
-    for (std::size_t i = 0; i < n; ++i) {
-      total += static_cast<double>(d2[i]);
-      prefix[i] = total;
+    for (std::size_t b = 0; b < blocks; ++b) {
+      const float* d = d2.data() + b * kSeedBlock;
+      double lane[kLanes] = {};
+      for (std::size_t r = 0; r < kSeedBlock; r += kLanes)
+        for (std::size_t l = 0; l < kLanes; ++l) lane[l] += static_cast<double>(d[r + l]);
+      total += ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
+      block_prefix[b] = total;
     }
     const double u = philox_uniform(config.seed, stream, draw++);
     std::size_t pick = n - 1;
@@ -122,8 +135,20 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
       pick = uniform_index(u, n);  // all remaining points coincide with a centre
     } else {
       const double target = u * total;
-      const auto it = std::upper_bound(prefix.begin(), prefix.end(), target);
-      if (it != prefix.end()) pick = static_cast<std::size_t>(it - prefix.begin());
+      auto it = std::upper_bound(block_prefix.begin(), block_prefix.end(), target);
+      // u * total rounded up to total: the last block that adds mass.
+      if (it == block_prefix.end()) it = std::lower_bound(block_prefix.begin(), block_prefix.end(), total);
+      const auto b = static_cast<std::size_t>(it - block_prefix.begin());
+      const std::size_t end = std::min(n, (b + 1) * kSeedBlock);
+      double running = b > 0 ? block_prefix[b - 1] : 0.0;
+      std::size_t last_positive = n;
+      for (std::size_t i = b * kSeedBlock; i < end; ++i) {
+        if (!(d2[i] > 0.0f)) continue;
+        last_positive = i;
+        running += static_cast<double>(d2[i]);
+        if (running > target) break;
+      }
+      if (last_positive < n) pick = last_positive;
     }
     add_centre(pick);
     update_d2();
@@ -239,38 +264,60 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
   return g;
 }
 
-void em_constants(WindowGmm& g, double floor, float* out) {
-  const double log_2pi_15 = 1.5 * std::log(2.0 * std::numbers::pi);
-  for (std::size_t k = 0; k < g.size(); ++k) {
-    Eigen::Matrix3d& cov = g.covariances[k];
-    Eigen::LLT<Eigen::Matrix3d> llt(cov);
-    if (llt.info() != Eigen::Success) {
-      make_spd(cov, floor);
-      llt.compute(cov);
-    }
-    const Eigen::Matrix3d L = llt.matrixL();
-    // A = L^-1 (lower triangular, closed form); U = A^T.
-    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-    A(0, 0) = 1.0 / L(0, 0);
-    A(1, 1) = 1.0 / L(1, 1);
-    A(2, 2) = 1.0 / L(2, 2);
-    A(1, 0) = -L(1, 0) * A(0, 0) / L(1, 1);
-    A(2, 1) = -L(2, 1) * A(1, 1) / L(2, 2);
-    A(2, 0) = -(L(2, 0) * A(0, 0) + L(2, 1) * A(1, 0)) / L(2, 2);
-    const double log_det_u = -(std::log(L(0, 0)) + std::log(L(1, 1)) + std::log(L(2, 2)));
-    float* c = out + k * GMMX_EM_CONST_STRIDE;
-    const Eigen::Vector3f mf = g.means[k].cast<float>();
-    c[0] = mf.x();
-    c[1] = mf.y();
-    c[2] = mf.z();
-    c[3] = static_cast<float>(A(0, 0));
-    c[4] = static_cast<float>(A(1, 0));
-    c[5] = static_cast<float>(A(2, 0));
-    c[6] = static_cast<float>(A(1, 1));
-    c[7] = static_cast<float>(A(2, 1));
-    c[8] = static_cast<float>(A(2, 2));
-    c[9] = static_cast<float>(std::log(g.weights[k]) + log_det_u - log_2pi_15);
+namespace {
+
+/// em_constants' Cholesky factor L of cov (Sigma = L L^T); a covariance that fails it is first
+/// clamped by make_spd(floor) in place.
+Eigen::Matrix3d cholesky_factor(Eigen::Matrix3d& cov, double floor) {
+  Eigen::LLT<Eigen::Matrix3d> llt(cov);
+  if (llt.info() != Eigen::Success) {
+    make_spd(cov, floor);
+    llt.compute(cov);
   }
+  return llt.matrixL();
+}
+
+/// make_spd(c, floor) and then cholesky_factor(c, floor): the same c and L, with one factorisation
+/// where make_spd's check succeeds (the M-step's usual case) instead of two.
+Eigen::Matrix3d spd_cholesky_factor(Eigen::Matrix3d& c, double floor) {
+  c = 0.5 * (c + c.transpose()).eval();
+  Eigen::LLT<Eigen::Matrix3d> llt(c);
+  if (llt.info() == Eigen::Success && c.diagonal().minCoeff() >= floor) return llt.matrixL();
+  make_spd(c, floor);  // its symmetrisation is exact on a symmetric c: the same clamp as before
+  return cholesky_factor(c, floor);
+}
+
+/// The GMMX_EM_CONST_STRIDE kernel constants of one component from its Cholesky factor L.
+void constants_from_factor(const Eigen::Matrix3d& L, const Eigen::Vector3d& mean, double weight, float* c) {
+  const double log_2pi_15 = 1.5 * std::log(2.0 * std::numbers::pi);
+  // A = L^-1 (lower triangular, closed form); U = A^T.
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  A(0, 0) = 1.0 / L(0, 0);
+  A(1, 1) = 1.0 / L(1, 1);
+  A(2, 2) = 1.0 / L(2, 2);
+  A(1, 0) = -L(1, 0) * A(0, 0) / L(1, 1);
+  A(2, 1) = -L(2, 1) * A(1, 1) / L(2, 2);
+  A(2, 0) = -(L(2, 0) * A(0, 0) + L(2, 1) * A(1, 0)) / L(2, 2);
+  const double log_det_u = -(std::log(L(0, 0)) + std::log(L(1, 1)) + std::log(L(2, 2)));
+  const Eigen::Vector3f mf = mean.cast<float>();
+  c[0] = mf.x();
+  c[1] = mf.y();
+  c[2] = mf.z();
+  c[3] = static_cast<float>(A(0, 0));
+  c[4] = static_cast<float>(A(1, 0));
+  c[5] = static_cast<float>(A(2, 0));
+  c[6] = static_cast<float>(A(1, 1));
+  c[7] = static_cast<float>(A(2, 1));
+  c[8] = static_cast<float>(A(2, 2));
+  c[9] = static_cast<float>(std::log(weight) + log_det_u - log_2pi_15);
+}
+
+}  // namespace
+
+void em_constants(WindowGmm& g, double floor, float* out) {
+  for (std::size_t k = 0; k < g.size(); ++k)
+    constants_from_factor(cholesky_factor(g.covariances[k], floor), g.means[k], g.weights[k],
+                          out + k * GMMX_EM_CONST_STRIDE);
 }
 
 std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& windows, int components,
@@ -286,13 +333,13 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
   for (std::size_t w = 0; w < W; ++w)
     if (windows.offsets[w + 1] < windows.offsets[w]) throw std::invalid_argument("fit_windows: offsets decrease");
   if (init && init->size() != W) throw std::invalid_argument("fit_windows: init must hold one GMM per window");
-  if (!windows.points.allFinite()) throw std::invalid_argument("fit_windows: non-finite point coordinates");
 
   // The batch: SoA points, one window per input window, centres = float mean of its points.
   rt::EmBatch batch;
-  batch.x.assign(windows.points.row(0).begin(), windows.points.row(0).end());  // no zero fill first
-  batch.y.assign(windows.points.row(1).begin(), windows.points.row(1).end());
-  batch.z.assign(windows.points.row(2).begin(), windows.points.row(2).end());
+  const std::size_t N = static_cast<std::size_t>(windows.points.cols());
+  batch.x.resize(N);
+  batch.y.resize(N);
+  batch.z.resize(N);
   std::vector<Eigen::Vector3d> centre(W, Eigen::Vector3d::Zero());
   std::uint32_t comp_offset = 0;
   batch.windows.resize(W);
@@ -306,20 +353,37 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
     bw.component_count = n > 0 ? static_cast<std::uint32_t>(K) : 0;
     bw.component_offset = comp_offset;
     comp_offset += bw.component_count;
-    if (n > 0) {
-      // Plain loop: Eigen's vectorised rowwise().mean() trips GCC 12's -Wmaybe-uninitialized
-      // under -O2 -fsanitize (the asan preset).
-      Eigen::Vector3d c = Eigen::Vector3d::Zero();
-      for (std::size_t i = a; i < a + n; ++i)
-        c += windows.points.col(static_cast<Eigen::Index>(i)).cast<double>();
-      c /= static_cast<double>(n);
-      // The exact float centre the kernel subtracts, also in double (see round_to_float).
-      centre[w] = Eigen::Vector3d(round_to_float(c.x()), round_to_float(c.y()), round_to_float(c.z()));
-      bw.centre[0] = static_cast<float>(centre[w].x());
-      bw.centre[1] = static_cast<float>(centre[w].y());
-      bw.centre[2] = static_cast<float>(centre[w].z());
-    }
   }
+  // Per window, in parallel (the windows cover all points): the finiteness check, the SoA copy
+  // and the centre, each window's sum in point order (so the same for any thread count).
+  std::vector<std::uint8_t> finite(W, 1);
+  auto load = [&](std::size_t w) {
+    auto& bw = batch.windows[w];
+    const float* p = windows.points.data() + 3 * std::size_t{bw.point_offset};
+    double sx = 0.0, sy = 0.0, sz = 0.0;
+    bool ok = true;
+    for (std::uint32_t i = 0; i < bw.point_count; ++i) {
+      const float x = p[3 * i], y = p[3 * i + 1], z = p[3 * i + 2];
+      ok = ok && std::isfinite(x) && std::isfinite(y) && std::isfinite(z);
+      batch.x[bw.point_offset + i] = x;
+      batch.y[bw.point_offset + i] = y;
+      batch.z[bw.point_offset + i] = z;
+      sx += static_cast<double>(x);
+      sy += static_cast<double>(y);
+      sz += static_cast<double>(z);
+    }
+    finite[w] = ok;
+    if (bw.point_count == 0 || !ok) return;
+    const auto n = static_cast<double>(bw.point_count);
+    // The exact float centre the kernel subtracts, also in double (see round_to_float).
+    centre[w] = Eigen::Vector3d(round_to_float(sx / n), round_to_float(sy / n), round_to_float(sz / n));
+    bw.centre[0] = static_cast<float>(centre[w].x());
+    bw.centre[1] = static_cast<float>(centre[w].y());
+    bw.centre[2] = static_cast<float>(centre[w].z());
+  };
+  runtime.threads().run([&] { tbb::parallel_for(std::size_t{0}, W, load); });
+  if (std::find(finite.begin(), finite.end(), 0) != finite.end())
+    throw std::invalid_argument("fit_windows: non-finite point coordinates");
 
   // Initial parameters, window-local (relative to the centre); fits[w].initial in the points' frame.
   std::vector<WindowGmm> params(W);
@@ -356,11 +420,20 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
   // The float means the kernel used: the M-step updates about them (kernels/em_step.h).
   std::vector<Eigen::Vector3d> mean_f(comp_offset);
   const double floor = std::max(config.reg_covar, 1e-12);
+  // Cholesky factors of the covariances the M-step made (it factorises them anyway to check them).
+  std::vector<Eigen::Matrix3d> factor(comp_offset);
+  std::vector<std::uint8_t> factored(W, 0);
   // Per-component constants of window w on the host, in double (Cholesky of Sigma; U = L^-T).
   auto prepare = [&](std::uint32_t w) {
     const auto& bw = batch.windows[w];
     float* c = constants.data() + std::size_t{bw.component_offset} * GMMX_EM_CONST_STRIDE;
-    em_constants(params[w], floor, c);
+    if (factored[w]) {
+      const WindowGmm& g = params[w];
+      for (std::uint32_t k = 0; k < bw.component_count; ++k)
+        constants_from_factor(factor[bw.component_offset + k], g.means[k], g.weights[k], c + k * GMMX_EM_CONST_STRIDE);
+    } else {
+      em_constants(params[w], floor, c);
+    }
     for (std::uint32_t k = 0; k < bw.component_count; ++k) {
       const Eigen::Vector3d& m = params[w].means[k];
       mean_f[bw.component_offset + k] = Eigen::Vector3d(round_to_float(m.x()), round_to_float(m.y()), round_to_float(m.z()));
@@ -384,12 +457,13 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
       g.means[k] = mean_f[bw.component_offset + k] * (s0 / nk) + delta;                 // Eq. (2)
       Eigen::Matrix3d cov = s2 / nk - (2.0 - s0 / nk) * (delta * delta.transpose());      // Eq. (3)
       cov.diagonal().array() += config.reg_covar;
-      make_spd(cov, floor);
+      factor[bw.component_offset + k] = spd_cholesky_factor(cov, floor);
       g.covariances[k] = cov;
       g.weights[k] = nk;                                                                  // Eq. (4)
       nk_sum += nk;
     }
     for (auto& wk : g.weights) wk /= nk_sum;
+    factored[w] = 1;
     fits[w].iterations = it;
     fits[w].mean_log_likelihood = mean_ll;
     const double change = mean_ll - prev_ll[w];
@@ -409,31 +483,35 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
     // at once. The statistics are bit-identical to the batched em_step's (rt::EmCpuWindows).
     const rt::EmCpuWindows cpu(batch);
     cpu.prepare(stats);
-    // Largest windows first: the tail of the schedule is then short windows.
+    // Largest windows first, taken one at a time from a shared queue by one worker per thread of
+    // the budget: every thread starts on a large window and the tail of the schedule is small
+    // windows (whose point chunks idle threads share through the nested parallel_for). Which
+    // thread runs a window changes nothing in its result.
     std::stable_sort(active.begin(), active.end(), [&](std::uint32_t a, std::uint32_t b) {
       const auto& wa = batch.windows[a];
       const auto& wb = batch.windows[b];
       return std::uint64_t{wa.point_count} * wa.component_count > std::uint64_t{wb.point_count} * wb.component_count;
     });
+    auto run_window = [&](std::uint32_t w) {
+      initialise(w);
+      std::vector<double> scratch(cpu.scratch_size(w));
+      for (int it = 1; it <= config.max_iter; ++it) {
+        prepare(w);
+        cpu.step(w, constants, stats, scratch);
+        if (!m_step(w, it, stats)) break;
+      }
+    };
+    std::atomic<std::size_t> next{0};
+    auto worker = [&] {
+      for (std::size_t i = next.fetch_add(1); i < active.size(); i = next.fetch_add(1)) run_window(active[i]);
+    };
     // One "em_step" profile sample per fit here (it includes the k-means++ initialisations and the
     // host M-steps; there is no separate "fit.init" on the CPU), not one per iteration.
     rt::ScopedTimer step_timer(&runtime.profiler(), "em_step");
     runtime.threads().run([&] {
-      tbb::parallel_for(
-          tbb::blocked_range<std::size_t>(0, active.size(), 1),
-          [&](const tbb::blocked_range<std::size_t>& range) {
-            for (std::size_t i = range.begin(); i != range.end(); ++i) {
-              const std::uint32_t w = active[i];
-              initialise(w);
-              std::vector<double> scratch(cpu.scratch_size(w));
-              for (int it = 1; it <= config.max_iter; ++it) {
-                prepare(w);
-                cpu.step(w, constants, stats, scratch);
-                if (!m_step(w, it, stats)) break;
-              }
-            }
-          },
-          tbb::simple_partitioner());
+      tbb::task_group workers;
+      for (int t = 0; t < runtime.threads().threads(); ++t) workers.run(worker);
+      workers.wait();
     });
   } else {
     for (int it = 1; it <= config.max_iter && !active.empty(); ++it) {

@@ -46,7 +46,8 @@ FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig
   FitResult out;
 
   rt::ScopedTimer t_split(prof, "fit.split");
-  const SplitScan split = split_scan(frame, config);  // validates the config
+  // The split's blocks run in parallel inside the thread budget.
+  const SplitScan split = runtime.threads().run([&] { return split_scan(frame, config); });  // validates the config
   out.dropped_non_finite = split.dropped_non_finite;
   out.dropped_zero_range = split.dropped_zero_range;
   out.times.split_s = t_split.stop();

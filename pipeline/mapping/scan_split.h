@@ -20,6 +20,8 @@ struct SplitScan {
 /// Fig. 3: a return at range >= r_max_m, and every no-return direction, becomes the free-space
 /// point r_max_m * unit direction; a return closer than r_max_m is occupied. Non-finite and
 /// zero-length entries are dropped and counted. Throws std::invalid_argument on a bad config.
+/// Fixed blocks of returns run in parallel in the caller's TBB arena (fit_scan: the thread
+/// budget's); the result does not depend on the thread count.
 SplitScan split_scan(const Frame& frame, const MappingConfig& config);
 
 /// Orders points by azimuth (counter-clockwise from the sensor's +x axis, a stable bucket sort on
