@@ -250,53 +250,15 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
   if (!initialised() || frontiers_.empty() || queries.empty()) return out;
   const std::size_t n = spec_.cell_count();
   auto free_cell = [&](std::size_t i) { return state_[i] == kFree || state_[i] == kMixed; };
-  // Per query: the passable cells it may start from (its own, else its passable 26-neighbours) and the
-  // distance from the point's cell to each.
+  // The 26 neighbours as linear offsets with their edge lengths, for the start cells and Dijkstra;
+  // cells on the grid's faces take the bounds-checked path.
+  const int nx = spec_.dims.x(), ny = spec_.dims.y(), nz = spec_.dims.z();
   const double res = spec_.resolution_m;
   const double step[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
-  std::vector<std::vector<std::pair<std::size_t, double>>> starts(queries.size());
-  std::vector<std::size_t> targets;
-  for (std::size_t q = 0; q < queries.size(); ++q) {
-    if (!queries[q].allFinite()) continue;
-    const Eigen::Vector3i c = spec_.cell_of(queries[q]);
-    if (!spec_.in_bounds(c.x(), c.y(), c.z())) continue;
-    const std::size_t i = spec_.linear(c.x(), c.y(), c.z());
-    if (free_cell(i)) {
-      starts[q].emplace_back(i, 0.0);
-    } else {
-      for (int dz = -1; dz <= 1; ++dz)
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
-            if (order == 0 || !spec_.in_bounds(c.x() + dx, c.y() + dy, c.z() + dz)) continue;
-            const std::size_t j = spec_.linear(c.x() + dx, c.y() + dy, c.z() + dz);
-            if (free_cell(j)) starts[q].emplace_back(j, step[order]);
-          }
-    }
-    for (const auto& s : starts[q]) targets.push_back(s.first);
-  }
-  if (targets.empty()) return out;
-  std::sort(targets.begin(), targets.end());
-  targets.erase(std::unique(targets.begin(), targets.end()), targets.end());
-
-  // Dijkstra from the live frontiers through Free cells, stopped once every target is settled.
-  // dist_ and target_ persist between calls (+inf and 0 between them): only the cells reached and
-  // the targets are reset after. Keys are float: paths of a few thousand cells keep 1e-5 relative.
-  constexpr float kFar = std::numeric_limits<float>::infinity();
-  std::vector<float>& dist = dist_;
-  if (dist.size() != n) dist.assign(n, kFar);
-  if (source_.size() != n) source_.assign(n, 0);
-  if (target_.size() != n) target_.assign(n, 0);
-  for (std::size_t t : targets) target_[t] = 1;
-  std::vector<std::size_t>& touched = touched_;
-  touched.clear();
-  // The 26 neighbours as linear offsets with their edge lengths; cells on the grid's faces take the
-  // bounds-checked path.
-  const int nx = spec_.dims.x(), ny = spec_.dims.y(), nz = spec_.dims.z();
   struct Step {
     int dx, dy, dz;
     std::ptrdiff_t offset;
-    float length;
+    double length;
   };
   std::array<Step, 26> steps{};
   {
@@ -307,9 +269,43 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
           const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
           if (order == 0) continue;
           steps[k++] = {dx, dy, dz, dx + static_cast<std::ptrdiff_t>(nx) * (dy + static_cast<std::ptrdiff_t>(ny) * dz),
-                        static_cast<float>(step[order])};
+                        step[order]};
         }
   }
+  // Per query: the passable cells it may start from (its own, else its passable 26-neighbours) and the
+  // distance from the point's cell to each.
+  std::vector<std::vector<std::pair<std::size_t, double>>> starts(queries.size());
+  std::vector<std::size_t> targets;
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    if (!queries[q].allFinite()) continue;
+    const Eigen::Vector3i c = spec_.cell_of(queries[q]);
+    if (!spec_.in_bounds(c.x(), c.y(), c.z())) continue;
+    const std::size_t i = spec_.linear(c.x(), c.y(), c.z());
+    if (free_cell(i)) {
+      starts[q].emplace_back(i, 0.0);
+    } else {
+      for (const Step& st : steps) {
+        if (!spec_.in_bounds(c.x() + st.dx, c.y() + st.dy, c.z() + st.dz)) continue;
+        const std::size_t j = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + st.offset);
+        if (free_cell(j)) starts[q].emplace_back(j, st.length);
+      }
+    }
+    for (const auto& s : starts[q]) targets.push_back(s.first);
+  }
+  if (targets.empty()) return out;
+  std::sort(targets.begin(), targets.end());
+  targets.erase(std::unique(targets.begin(), targets.end()), targets.end());
+
+  // Dijkstra from the live frontiers through Free cells, stopped once every target is settled.
+  // dist_ and target_ persist between calls (+inf and 0 between them): only the cells reached and
+  // the targets are reset after. Keys are float: paths of a few thousand cells keep 1e-5 relative.
+  std::vector<float>& dist = dist_;
+  if (dist.size() != n) dist.assign(n, kInf);
+  if (source_.size() != n) source_.assign(n, 0);
+  if (target_.size() != n) target_.assign(n, 0);
+  for (std::size_t t : targets) target_[t] = 1;
+  std::vector<std::size_t>& touched = touched_;
+  touched.clear();
   const auto wall_factor = static_cast<float>(config_.wall_cost_factor);
   using Item = std::pair<float, std::uint32_t>;
   std::vector<Item>& heap = heap_;
@@ -326,11 +322,13 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
   }
   std::make_heap(heap.begin(), heap.end(), std::greater<>());
   std::size_t unsettled = targets.size();
-  auto relax = [&](std::size_t i, float d, std::size_t j, float length) {
+  auto relax = [&](std::size_t i, float d, const Step& s) {
+    const std::size_t j = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + s.offset);
     if (!free_cell(j)) return;
+    const auto length = static_cast<float>(s.length);
     const float nd = d + (near_wall_[j] ? length * wall_factor : length);
     if (nd < dist[j]) {
-      if (dist[j] == kFar) touched.push_back(j);
+      if (dist[j] == kInf) touched.push_back(j);
       dist[j] = nd;
       source_[j] = source_[i];
       push(nd, j);
@@ -345,11 +343,11 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
     if (target_[i] && --unsettled == 0) break;
     const Eigen::Vector3i c = spec_.cell_coords(i);
     if (c.x() > 0 && c.y() > 0 && c.z() > 0 && c.x() + 1 < nx && c.y() + 1 < ny && c.z() + 1 < nz) {
-      for (const Step& s : steps) relax(i, d, static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + s.offset), s.length);
+      for (const Step& s : steps) relax(i, d, s);
     } else {
       for (const Step& s : steps)
         if (spec_.in_bounds(c.x() + s.dx, c.y() + s.dy, c.z() + s.dz))
-          relax(i, d, static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + s.offset), s.length);
+          relax(i, d, s);
     }
   }
   for (std::size_t t : targets) target_[t] = 0;
@@ -364,7 +362,7 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
     }
     out[q] = static_cast<float>(best);
   }
-  for (std::size_t i : touched) dist[i] = kFar;
+  for (std::size_t i : touched) dist[i] = kInf;
   return out;
 }
 
