@@ -6,6 +6,8 @@
 #include <armadillo>
 #include <benchmark/benchmark.h>
 
+#include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -136,6 +138,42 @@ void BM_FitScan(benchmark::State& state, bool opencl, int threads, int windows, 
   state.SetLabel(runtime.describe() + ", " + std::to_string(windows) + "x" + std::to_string(components));
 }
 
+/// The paper's comparison in one measurement: every iteration fits the scan windowless (1 x 100)
+/// once and windowed (10 x 10) ten times, interleaved (5 windowed, the windowless, 5 windowed), so
+/// both see the same machine load; the counters are the mean time of each and their ratio (the
+/// paper: 1.22 s / 0.12 s = 10.2x on a 4-core i7-6500U). On a shared machine this ratio is far
+/// steadier than the ratio of two separate benchmarks run a minute apart.
+void BM_WindowedVsWindowless(benchmark::State& state, int threads) {
+  const Scene& sc = scene();
+  rt::Runtime runtime(options(false, threads));
+  mapping::MappingConfig windowed = sc.cfg, windowless = sc.cfg;
+  windowless.windows = 1;
+  windowless.components = windowed.windows * windowed.components;
+  auto timed = [&](const mapping::MappingConfig& cfg) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto r = mapping::fit_scan(runtime, sc.frame, cfg);
+    benchmark::DoNotOptimize(r.occupied.components.data());
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  timed(windowed);  // warm-up
+  timed(windowless);
+  double t_windowed = 0.0, t_windowless = 0.0;
+  std::int64_t n_windowed = 0, n_windowless = 0;
+  for (auto _ : state) {
+    for (int i = 0; i < 5; ++i) t_windowed += timed(windowed);
+    t_windowless += timed(windowless);
+    for (int i = 0; i < 5; ++i) t_windowed += timed(windowed);
+    n_windowed += 10;
+    n_windowless += 1;
+  }
+  const double mw = t_windowed / static_cast<double>(n_windowed), ml = t_windowless / static_cast<double>(n_windowless);
+  state.counters["windowed_ms"] = mw * 1e3;
+  state.counters["windowless_ms"] = ml * 1e3;
+  state.counters["ratio"] = ml / mw;
+  state.SetLabel(runtime.describe() + ", windowless 1x" + std::to_string(windowless.components) + " / windowed " +
+                 std::to_string(windowed.windows) + "x" + std::to_string(windowed.components));
+}
+
 /// gmmx's EM alone from the recorded initialisation (the same work Armadillo does below).
 void BM_EmFromInit(benchmark::State& state, bool opencl, int threads) {
   if (opencl && !opencl_available()) {
@@ -211,6 +249,8 @@ BENCHMARK_CAPTURE(BM_FitScan, windowed_cpu_budget, false, 0, 10, 10)->Unit(bench
 BENCHMARK_CAPTURE(BM_FitScan, windowed_opencl, true, 0, 10, 10)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowless_cpu_1thread, false, 1, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowless_cpu_budget, false, 0, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_WindowedVsWindowless, cpu_1thread, 1)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_WindowedVsWindowless, cpu_budget, 0)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
 }  // namespace
 }  // namespace gmmx

@@ -22,6 +22,14 @@ namespace {
 /// ~7 digits; larger blocks amortise the horizontal reductions of the 10 sums per component).
 constexpr std::uint32_t kBlock = 256;
 
+/// Every block is processed in whole vectors of kLanes points (16 floats: one AVX-512 register,
+/// two AVX2 ones): a window's last, partial block is padded with points at the window centre whose
+/// responsibilities are set to 0, so it runs in the same vector code as the full blocks instead of
+/// the compiler's narrower and scalar remainder loops (one such block per window and iteration:
+/// with the paper's 10 components per window, the scalar remainder cost ~5% of the E-step).
+constexpr std::uint32_t kLanes = 16;
+static_assert(kBlock % kLanes == 0);
+
 /// Mixtures up to this size keep a block's log-probabilities on the stack (16 x 256 floats, 16 KiB).
 constexpr std::uint32_t kStackComponents = 16;
 
@@ -81,6 +89,8 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
 
   for (std::uint32_t b = 0; b < count; b += kBlock) {
     const std::uint32_t nb = std::min(kBlock, count - b);
+    const std::uint32_t nv = (nb + kLanes - 1) / kLanes * kLanes;  // <= kBlock
+    if (nv % kLanes != 0) __builtin_unreachable();                  // no remainder loops below
     const std::size_t base = static_cast<std::size_t>(w.point_offset) + start + b;
     const float* px = a.x + base;
     const float* py = a.y + base;
@@ -91,9 +101,10 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
       ly[p] = py[p] - cy;
       lz[p] = pz[p] - cz;
     }
+    for (std::uint32_t p = nb; p < nv; ++p) lx[p] = ly[p] = lz[p] = 0.0f;  // padding: the centre
     // Eq. (1) numerators in log form, and their maximum over components (the shift).
 #pragma omp simd aligned(mx, sum : 64)
-    for (std::uint32_t p = 0; p < nb; ++p) {
+    for (std::uint32_t p = 0; p < nv; ++p) {
       mx[p] = GMMX_EM_LOG_PROB_FLOOR;
       sum[p] = 0.0f;
     }
@@ -103,7 +114,7 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
                   k8 = k[8], k9 = k[9];
       float* row = lp + static_cast<std::size_t>(m) * kBlock;
 #pragma omp simd aligned(lx, ly, lz, mx : 64)
-      for (std::uint32_t p = 0; p < nb; ++p) {
+      for (std::uint32_t p = 0; p < nv; ++p) {
         const float v = gmmx_em_log_prob(k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, lx[p], ly[p], lz[p]);
         row[p] = v;
         mx[p] = std::max(mx[p], v);
@@ -112,19 +123,23 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
     for (std::uint32_t m = 0; m < M; ++m) {
       float* row = lp + static_cast<std::size_t>(m) * kBlock;
 #pragma omp simd aligned(mx, sum : 64)
-      for (std::uint32_t p = 0; p < nb; ++p) {
+      for (std::uint32_t p = 0; p < nv; ++p) {
         const float e = exp_nonpositive(row[p] - mx[p]);
         row[p] = e;
         sum[p] += e;
       }
     }
-    // log p(x) = max + log sum exp(lp - max); 1 / sum normalises Eq. (1).
-    float ll_block = 0.0f;
-#pragma omp simd aligned(mx, sum, inv : 64) reduction(+ : ll_block)
-    for (std::uint32_t p = 0; p < nb; ++p) {
+    // log p(x) = max + log sum exp(lp - max); 1 / sum normalises Eq. (1). Padding points get
+    // 1 / sum = 0 (no responsibility, so nothing in the statistics) and no log-likelihood.
+#pragma omp simd aligned(mx, sum, inv : 64)
+    for (std::uint32_t p = 0; p < nv; ++p) {
       inv[p] = 1.0f / sum[p];
-      ll_block += mx[p] + log_ge1(sum[p]);
+      mx[p] += log_ge1(sum[p]);
     }
+    for (std::uint32_t p = nb; p < nv; ++p) inv[p] = mx[p] = 0.0f;
+    float ll_block = 0.0f;
+#pragma omp simd aligned(mx : 64) reduction(+ : ll_block)
+    for (std::uint32_t p = 0; p < nv; ++p) ll_block += mx[p];
     ll += static_cast<double>(ll_block);
     // Sufficient statistics of Eqs. (2)-(4) about the current mean.
     for (std::uint32_t m = 0; m < M; ++m) {
@@ -134,7 +149,7 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
       float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f, s3 = 0.0f, s4 = 0.0f, s5 = 0.0f, s6 = 0.0f, s7 = 0.0f, s8 = 0.0f,
             s9 = 0.0f;
 #pragma omp simd aligned(lx, ly, lz, inv : 64) reduction(+ : s0, s1, s2, s3, s4, s5, s6, s7, s8, s9)
-      for (std::uint32_t p = 0; p < nb; ++p) {
+      for (std::uint32_t p = 0; p < nv; ++p) {
         const float r = row[p] * inv[p];
         const float dx = lx[p] - ux;
         const float dy = ly[p] - uy;

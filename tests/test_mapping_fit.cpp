@@ -6,9 +6,12 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
+#include <tuple>
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 #include <nlohmann/json.hpp>
 
 #include "pipeline/io/point_cloud_io.h"
@@ -337,6 +340,132 @@ TEST(Split, AzimuthWindowsAreConsecutiveSectors) {
       EXPECT_GE(a, static_cast<double>(w) * 3.14159265358979 / 2.0 - 1e-6);
       EXPECT_LT(a, static_cast<double>(w + 1) * 3.14159265358979 / 2.0 - 1e-6);
     }
+}
+
+// Several sort blocks (the sort runs in blocks of 4096 points in parallel): the output is a
+// permutation of the input, in azimuth order up to a sector's width, points of the same azimuth
+// keep their scan order, and the result is the same alone or in a batch and on 1 or 2 threads.
+TEST(Split, AzimuthWindowsAreAStableSortWhateverTheThreadCount) {
+  constexpr int kDirs = 3001, kRanges = 4;  // 12,004 points: three blocks and a partial one
+  Points p(3, kDirs * kRanges);
+  std::vector<int> dir_of(static_cast<std::size_t>(p.cols())), range_of(dir_of.size());
+  for (int i = 0; i < p.cols(); ++i) {
+    // Scrambled directions (a, b) with small integer coordinates, each at ranges 1..4 spread over
+    // the scan: k * (a, b) has exactly the pseudo-angle of (a, b), so same-azimuth points tie.
+    const int d = static_cast<int>((static_cast<long>(i) * 1237) % kDirs);
+    const int k = 1 + (i / kDirs + d) % kRanges;
+    const int a = (d % 61) - 30, b = (d / 61) - 24;
+    const int aa = (a == 0 && b == 0) ? 1 : a;
+    p.col(i) = Eigen::Vector3f(static_cast<float>(k * aa), static_cast<float>(k * b), static_cast<float>(d));  // z = d: unique points
+    dir_of[static_cast<std::size_t>(i)] = d;
+    range_of[static_cast<std::size_t>(i)] = k;
+  }
+  auto azimuth = [](const Eigen::Vector3f& q) {
+    double a = std::atan2(static_cast<double>(q.y()), static_cast<double>(q.x()));
+    return a < 0.0 ? a + 2.0 * 3.14159265358979 : a;
+  };
+  auto run = [&](int threads, bool batch) {
+    tbb::task_arena arena(threads);
+    return arena.execute([&] {
+      if (!batch) return mapping::azimuth_windows(p, 10);
+      const Points other = p.leftCols(777);
+      const Points* parts[] = {&other, &p};
+      auto wp = mapping::azimuth_windows(parts, 10);
+      mapping::WindowedPoints second;
+      second.points = wp.points.rightCols(p.cols());
+      for (std::size_t w = 10; w < wp.offsets.size(); ++w) second.offsets.push_back(wp.offsets[w] - 777);
+      return second;
+    });
+  };
+  const auto one = run(1, false);
+  ASSERT_EQ(one.points.cols(), p.cols());
+  ASSERT_EQ(one.offsets.size(), 11u);
+  for (std::size_t w = 0; w <= 10; ++w) EXPECT_EQ(one.offsets[w], w * static_cast<std::size_t>(p.cols()) / 10);
+  // A permutation: every input point once (coordinates identify a point: (direction, range)).
+  std::map<std::tuple<float, float, float>, int> seen;
+  for (Eigen::Index i = 0; i < p.cols(); ++i) ++seen[{p(0, i), p(1, i), p(2, i)}];
+  for (Eigen::Index i = 0; i < one.points.cols(); ++i) --seen[{one.points(0, i), one.points(1, i), one.points(2, i)}];
+  for (const auto& [q, c] : seen) ASSERT_EQ(c, 0);
+  // Azimuth order, to within two sectors of the diamond angle (at most 2 pi / 4096 * pi / 2 each).
+  const double slack = 2.0 * 2.0 * 3.14159265358979 / 4096.0 * 1.6;
+  for (Eigen::Index i = 1; i < one.points.cols(); ++i)
+    ASSERT_GE(azimuth(one.points.col(i)), azimuth(one.points.col(i - 1)) - slack) << i;
+  // Stable: the points of one direction come in their scan order.
+  std::map<int, Eigen::Index> last_input_index;
+  std::map<std::tuple<float, float, float>, Eigen::Index> input_index;
+  for (Eigen::Index i = 0; i < p.cols(); ++i) input_index[{p(0, i), p(1, i), p(2, i)}] = i;
+  for (Eigen::Index i = 0; i < one.points.cols(); ++i) {
+    const Eigen::Index src = input_index[{one.points(0, i), one.points(1, i), one.points(2, i)}];
+    const int d = dir_of[static_cast<std::size_t>(src)];
+    const auto it = last_input_index.find(d);
+    if (it != last_input_index.end()) {
+      ASSERT_GT(src, it->second) << "direction " << d << " out of scan order";
+    }
+    last_input_index[d] = src;
+  }
+  EXPECT_EQ(static_cast<int>(last_input_index.size()), kDirs);
+  for (const auto& [threads, batch] : {std::pair{2, false}, std::pair{1, true}, std::pair{2, true}}) {
+    const auto r = run(threads, batch);
+    EXPECT_EQ(r.offsets, one.offsets) << threads << " threads, batch " << batch;
+    ASSERT_EQ(r.points.cols(), one.points.cols());
+    EXPECT_EQ(std::memcmp(r.points.data(), one.points.data(), sizeof(float) * static_cast<std::size_t>(r.points.size())), 0)
+        << threads << " threads, batch " << batch;
+  }
+}
+
+// Well-separated clusters of uneven sizes (1 to 333 points, not multiples of the grouping's four
+// quarters), in scrambled order: k-means++ puts one centre in each and the initial GMM is each
+// cluster's sample weight, mean and (biased) covariance plus reg_covar, as scikit-learn's
+// _estimate_gaussian_parameters on the hard assignment.
+TEST(Kmeans, SeparatedClustersGiveTheirSampleStatistics) {
+  const std::vector<int> sizes = {1, 2, 37, 100, 333, 58};
+  const int K = static_cast<int>(sizes.size());
+  std::mt19937 rng(7);
+  std::normal_distribution<float> noise(0.0f, 0.05f);
+  std::vector<std::pair<int, Eigen::Vector3f>> pts;
+  for (int k = 0; k < K; ++k)
+    for (int j = 0; j < sizes[static_cast<std::size_t>(k)]; ++j)
+      pts.push_back({k, Eigen::Vector3f(20.0f * static_cast<float>(k) + noise(rng), 7.0f * static_cast<float>(k % 2) + noise(rng),
+                                        -3.0f * static_cast<float>(k % 3) + noise(rng))});
+  std::shuffle(pts.begin(), pts.end(), rng);
+  Points p(3, static_cast<Eigen::Index>(pts.size()));
+  for (std::size_t i = 0; i < pts.size(); ++i) p.col(static_cast<Eigen::Index>(i)) = pts[i].second;
+  mapping::EmConfig cfg;
+  const auto g = mapping::initialise_kmeanspp(p, K, cfg, 3);
+  ASSERT_EQ(static_cast<int>(g.size()), K);
+  std::vector<int> matched(static_cast<std::size_t>(K), 0);
+  const double n = static_cast<double>(pts.size());
+  for (int c = 0; c < K; ++c) {
+    // The cluster whose sample mean this component has.
+    int k = -1;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    double nk = 0.0;
+    for (int cand = 0; cand < K && k < 0; ++cand) {
+      Eigen::Vector3d m = Eigen::Vector3d::Zero();
+      double cnt = 0.0;
+      for (const auto& [lab, q] : pts)
+        if (lab == cand) {
+          m += q.cast<double>();
+          cnt += 1.0;
+        }
+      m /= cnt;
+      if ((m - g.means[static_cast<std::size_t>(c)]).norm() < 1e-9 * (1.0 + m.norm())) {
+        k = cand;
+        mean = m;
+        nk = cnt;
+      }
+    }
+    ASSERT_GE(k, 0) << "component " << c << " is no cluster's sample mean";
+    ++matched[static_cast<std::size_t>(k)];
+    for (const auto& [lab, q] : pts)
+      if (lab == k) cov += (q.cast<double>() - mean) * (q.cast<double>() - mean).transpose();
+    cov /= nk;
+    cov.diagonal().array() += cfg.reg_covar;
+    EXPECT_LT((g.covariances[static_cast<std::size_t>(c)] - cov).norm(), 1e-9 * (1.0 + cov.norm())) << "cluster " << k;
+    EXPECT_NEAR(g.weights[static_cast<std::size_t>(c)], nk / n, 1e-12) << "cluster " << k;
+  }
+  for (int k = 0; k < K; ++k) EXPECT_EQ(matched[static_cast<std::size_t>(k)], 1) << "cluster " << k;
 }
 
 TEST(Velodyne, HeldOutLikelihoodIsCloseToScikitLearn) {

@@ -178,32 +178,111 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
   };
   // The points of each cluster in point order (a stable counting sort by label): the per-cluster
   // sums below then run in registers, in the same order as a single pass over the points would
-  // add them.
+  // add them. The points are cut into four consecutive quarters, counted and scattered in
+  // lockstep, each with its own counters (consecutive points often share a label, and one set of
+  // counters would chain every increment through the store of the one before); quarter q's
+  // members of a cluster go after those of quarters < q, so each cluster stays in point order.
   std::vector<std::uint32_t> member(n);
   std::vector<std::size_t> first(K + 1);
+  std::vector<std::size_t> cursor(4 * K);
   auto group = [&] {
-    std::fill(first.begin(), first.end(), 0);
-    for (std::size_t i = 0; i < n; ++i) ++first[label[i] + 1];
-    for (std::size_t k = 0; k < K; ++k) first[k + 1] += first[k];
-    std::vector<std::size_t> next(first.begin(), first.end() - 1);
-    for (std::size_t i = 0; i < n; ++i) member[next[label[i]]++] = static_cast<std::uint32_t>(i);
-  };
-  auto cluster_sum = [&](std::size_t k) {
-    double sx = 0.0, sy = 0.0, sz = 0.0;
-    for (std::size_t j = first[k]; j < first[k + 1]; ++j) {
-      const std::uint32_t i = member[j];
-      sx += static_cast<double>(px[i]);
-      sy += static_cast<double>(py[i]);
-      sz += static_cast<double>(pz[i]);
+    const std::size_t L = n / 4;
+    const std::uint32_t* l0 = label.data();
+    const std::uint32_t* l1 = l0 + L;
+    const std::uint32_t* l2 = l1 + L;
+    const std::uint32_t* l3 = l2 + L;
+    std::size_t* h0 = cursor.data();
+    std::size_t* h1 = h0 + K;
+    std::size_t* h2 = h1 + K;
+    std::size_t* h3 = h2 + K;
+    std::fill(cursor.begin(), cursor.end(), 0);
+    for (std::size_t j = 0; j < L; ++j) {
+      ++h0[l0[j]];
+      ++h1[l1[j]];
+      ++h2[l2[j]];
+      ++h3[l3[j]];
     }
-    return Eigen::Vector3d(sx, sy, sz);
+    for (std::size_t i = 4 * L; i < n; ++i) ++h3[label[i]];
+    // Counts -> each quarter's first slot per cluster.
+    first[0] = 0;
+    for (std::size_t k = 0; k < K; ++k) {
+      const std::size_t c0 = h0[k], c1 = h1[k], c2 = h2[k], c3 = h3[k];
+      h0[k] = first[k];
+      h1[k] = h0[k] + c0;
+      h2[k] = h1[k] + c1;
+      h3[k] = h2[k] + c2;
+      first[k + 1] = h3[k] + c3;
+    }
+    std::uint32_t* m = member.data();
+    const auto i1 = static_cast<std::uint32_t>(L), i2 = static_cast<std::uint32_t>(2 * L),
+               i3 = static_cast<std::uint32_t>(3 * L);
+    for (std::uint32_t j = 0; j < L; ++j) {
+      m[h0[l0[j]]++] = j;
+      m[h1[l1[j]]++] = i1 + j;
+      m[h2[l2[j]]++] = i2 + j;
+      m[h3[l3[j]]++] = i3 + j;
+    }
+    for (std::size_t i = 4 * L; i < n; ++i) m[h3[label[i]]++] = static_cast<std::uint32_t>(i);
+  };
+  // sums[k] = the sum of cluster k's points, added in point order (exactly one pass per cluster).
+  // Four clusters of similar size run in lockstep, so twelve independent chains of additions
+  // overlap instead of three; each cluster's own additions and their order are unchanged.
+  std::vector<Eigen::Vector3d> sums(K);
+  std::vector<std::uint32_t> by_size(K);
+  auto cluster_sums = [&] {
+    for (std::size_t k = 0; k < K; ++k) by_size[k] = static_cast<std::uint32_t>(k);
+    std::sort(by_size.begin(), by_size.end(), [&](std::uint32_t a, std::uint32_t b) {
+      const std::size_t ca = first[a + 1] - first[a], cb = first[b + 1] - first[b];
+      return ca != cb ? ca < cb : a < b;
+    });
+    auto tail = [&](std::size_t k, std::size_t from, double sx, double sy, double sz) {
+      for (std::size_t j = first[k] + from; j < first[k + 1]; ++j) {
+        const std::uint32_t i = member[j];
+        sx += static_cast<double>(px[i]);
+        sy += static_cast<double>(py[i]);
+        sz += static_cast<double>(pz[i]);
+      }
+      sums[k] = Eigen::Vector3d(sx, sy, sz);
+    };
+    std::size_t q = 0;
+    for (; q + 4 <= K; q += 4) {
+      const std::size_t k0 = by_size[q], k1 = by_size[q + 1], k2 = by_size[q + 2], k3 = by_size[q + 3];
+      const std::uint32_t* m0 = member.data() + first[k0];
+      const std::uint32_t* m1 = member.data() + first[k1];
+      const std::uint32_t* m2 = member.data() + first[k2];
+      const std::uint32_t* m3 = member.data() + first[k3];
+      const std::size_t common = first[k0 + 1] - first[k0];  // the smallest of the four
+      double ax = 0.0, ay = 0.0, az = 0.0, bx = 0.0, by = 0.0, bz = 0.0;
+      double cx = 0.0, cy = 0.0, cz = 0.0, dx = 0.0, dy = 0.0, dz = 0.0;
+      for (std::size_t j = 0; j < common; ++j) {
+        const std::uint32_t i0 = m0[j], i1 = m1[j], i2 = m2[j], i3 = m3[j];
+        ax += static_cast<double>(px[i0]);
+        ay += static_cast<double>(py[i0]);
+        az += static_cast<double>(pz[i0]);
+        bx += static_cast<double>(px[i1]);
+        by += static_cast<double>(py[i1]);
+        bz += static_cast<double>(pz[i1]);
+        cx += static_cast<double>(px[i2]);
+        cy += static_cast<double>(py[i2]);
+        cz += static_cast<double>(pz[i2]);
+        dx += static_cast<double>(px[i3]);
+        dy += static_cast<double>(py[i3]);
+        dz += static_cast<double>(pz[i3]);
+      }
+      tail(k0, common, ax, ay, az);
+      tail(k1, common, bx, by, bz);
+      tail(k2, common, cx, cy, cz);
+      tail(k3, common, dx, dy, dz);
+    }
+    for (; q < K; ++q) tail(by_size[q], 0, 0.0, 0.0, 0.0);
   };
   assign();
   for (int it = 0; it < config.kmeans_iter; ++it) {
     group();
+    cluster_sums();
     for (std::size_t k = 0; k < K; ++k) {
       const std::size_t count = first[k + 1] - first[k];
-      if (count > 0) centres[k] = (cluster_sum(k) / static_cast<double>(count)).cast<float>();
+      if (count > 0) centres[k] = (sums[k] / static_cast<double>(count)).cast<float>();
     }
     if (!assign()) break;
   }
@@ -211,6 +290,7 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
   // Parameters from the hard responsibilities, as scikit-learn's _estimate_gaussian_parameters.
   const double floor = std::max(config.reg_covar, 1e-12);
   group();
+  cluster_sums();
   WindowGmm g;
   g.weights.assign(K, 0.0);
   g.means.assign(K, Eigen::Vector3d::Zero());
@@ -218,7 +298,7 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
   std::vector<double> nk(K, kNkEpsilon);
   for (std::size_t k = 0; k < K; ++k) {
     for (std::size_t j = first[k]; j < first[k + 1]; ++j) nk[k] += 1.0;
-    g.means[k] = nk[k] >= 1.0 ? (cluster_sum(k) / nk[k]).eval() : centres[k].cast<double>();
+    g.means[k] = nk[k] >= 1.0 ? (sums[k] / nk[k]).eval() : centres[k].cast<double>();
     const Eigen::Vector3d& mu = g.means[k];
     double cxx = 0.0, cxy = 0.0, cxz = 0.0, cyy = 0.0, cyz = 0.0, czz = 0.0;
     for (std::size_t j = first[k]; j < first[k + 1]; ++j) {

@@ -56,7 +56,7 @@ FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig
   rt::ScopedTimer t_win(prof, "fit.windows");
   const std::size_t W = static_cast<std::size_t>(config.windows);
   const Points* parts[] = {&split.occupied, &split.free};
-  const WindowedPoints all = azimuth_windows(parts, config.windows);
+  const WindowedPoints all = runtime.threads().run([&] { return azimuth_windows(parts, config.windows); });
   out.times.windows_s = t_win.stop();
 
   rt::ScopedTimer t_em(prof, "fit.em_all");

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -24,12 +25,18 @@ void validate(const MappingConfig& c) {
 /// Returns per block of the split (fixed: the output does not depend on the thread count).
 constexpr Eigen::Index kSplitBlock = 4096;
 
-/// Monotone in the azimuth atan2(y, x) mapped to [0, 2 pi): the "diamond angle" in [0, 4).
-float pseudo_azimuth(float x, float y) {
+/// The sector of (x, y) among `sectors` equal sectors of a pseudo-angle in [0, 4) that is monotone
+/// in the azimuth atan2(y, x) mapped to [0, 2 pi): the "diamond angle" (0 for x = y = 0 or NaN).
+/// Written with selects, not branches, so that the compiler vectorises the loop over points.
+std::uint16_t sector_of(float x, float y, std::size_t sectors) {
   const float s = std::abs(x) + std::abs(y);
-  if (!(s > 0.0f)) return 0.0f;
-  if (y >= 0.0f) return x >= 0.0f ? y / s : 1.0f - x / s;
-  return x < 0.0f ? 2.0f - y / s : 3.0f + x / s;
+  const float xs = x / s, ys = y / s;
+  const float upper = x >= 0.0f ? ys : 1.0f - xs;
+  const float lower = x < 0.0f ? 2.0f - ys : 3.0f + xs;
+  float a = y >= 0.0f ? upper : lower;
+  a = s > 0.0f ? a : 0.0f;
+  auto k = static_cast<std::size_t>(a * (static_cast<float>(sectors) / 4.0f));
+  return static_cast<std::uint16_t>(std::min(k, sectors - 1));
 }
 
 }  // namespace
@@ -135,32 +142,62 @@ WindowedPoints azimuth_windows(std::span<const Points* const> parts, int windows
   if (windows < 1) throw std::invalid_argument("azimuth_windows: windows must be >= 1");
   constexpr std::size_t kSectors = 4096;
   const std::size_t W = static_cast<std::size_t>(windows);
-  Eigen::Index total = 0;
-  for (const Points* p : parts) total += p->cols();
+  // A stable counting sort on the sectors, in fixed blocks of kSplitBlock points of each part that
+  // run in parallel in the caller's TBB arena: each block counts its sectors, the offsets of sector
+  // s in block b are the counts of s in the blocks before b (after all points of the sectors before
+  // s), and each block scatters its points in scan order. The result is the serial sort's, bit for
+  // bit, whatever ran which block.
+  struct Block {
+    std::size_t part;
+    Eigen::Index begin, end;
+  };
+  std::vector<Block> blocks;
+  std::vector<std::size_t> part_base(parts.size() + 1, 0);
+  for (std::size_t q = 0; q < parts.size(); ++q) {
+    const Eigen::Index n = parts[q]->cols();
+    for (Eigen::Index b = 0; b < n; b += kSplitBlock) blocks.push_back({q, b, std::min(n, b + kSplitBlock)});
+    part_base[q + 1] = part_base[q] + static_cast<std::size_t>(n);
+  }
+  if (part_base.back() > std::numeric_limits<std::uint32_t>::max())
+    throw std::invalid_argument("azimuth_windows: more than 2^32 - 1 points");
   WindowedPoints out;
-  out.points.resize(3, total);
+  out.points.resize(3, static_cast<Eigen::Index>(part_base.back()));
+  std::vector<std::uint16_t> sector(part_base.back());
+  // Per block: its sector counts, then the output column of its next point of each sector.
+  std::vector<std::uint32_t> slot(blocks.size() * kSectors, 0);
+  tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t b) {
+    const Block& blk = blocks[b];
+    const float* p = parts[blk.part]->data();
+    std::uint16_t* sec = sector.data() + part_base[blk.part];
+    for (Eigen::Index i = blk.begin; i < blk.end; ++i) sec[i] = sector_of(p[3 * i], p[3 * i + 1], kSectors);
+    std::uint32_t* count = slot.data() + b * kSectors;
+    for (Eigen::Index i = blk.begin; i < blk.end; ++i) ++count[sec[i]];
+  });
+  for (std::size_t q = 0, b0 = 0; q < parts.size(); ++q) {
+    std::size_t b1 = b0;
+    while (b1 < blocks.size() && blocks[b1].part == q) ++b1;
+    auto next = static_cast<std::uint32_t>(part_base[q]);
+    for (std::size_t s = 0; s < kSectors; ++s)
+      for (std::size_t b = b0; b < b1; ++b) {
+        std::uint32_t& v = slot[b * kSectors + s];
+        const std::uint32_t c = v;
+        v = next;
+        next += c;
+      }
+    b0 = b1;
+  }
+  tbb::parallel_for(std::size_t{0}, blocks.size(), [&](std::size_t b) {
+    const Block& blk = blocks[b];
+    const Points& points = *parts[blk.part];
+    const std::uint16_t* sec = sector.data() + part_base[blk.part];
+    std::uint32_t* next = slot.data() + b * kSectors;
+    for (Eigen::Index i = blk.begin; i < blk.end; ++i) out.points.col(next[sec[i]]++) = points.col(i);
+  });
   out.offsets.reserve(parts.size() * W + 1);
   out.offsets.push_back(0);
-  std::vector<std::uint16_t> sector;
-  std::vector<std::size_t> count(kSectors + 1);
-  std::size_t base = 0;
-  for (const Points* part : parts) {
-    const Points& points = *part;
-    const std::size_t n = static_cast<std::size_t>(points.cols());
-    sector.resize(n);
-    std::fill(count.begin(), count.end(), base);
-    for (std::size_t i = 0; i < n; ++i) {
-      const float a = pseudo_azimuth(points(0, static_cast<Eigen::Index>(i)), points(1, static_cast<Eigen::Index>(i)));
-      auto s = static_cast<std::size_t>(a * (static_cast<float>(kSectors) / 4.0f));
-      s = std::min(s, kSectors - 1);
-      sector[i] = static_cast<std::uint16_t>(s);
-      ++count[s + 1];
-    }
-    for (std::size_t s = 0; s < kSectors; ++s) count[s + 1] += count[s] - base;
-    for (std::size_t i = 0; i < n; ++i)
-      out.points.col(static_cast<Eigen::Index>(count[sector[i]]++)) = points.col(static_cast<Eigen::Index>(i));
-    for (std::size_t w = 1; w <= W; ++w) out.offsets.push_back(base + w * n / W);
-    base += n;
+  for (std::size_t q = 0; q < parts.size(); ++q) {
+    const std::size_t n = part_base[q + 1] - part_base[q];
+    for (std::size_t w = 1; w <= W; ++w) out.offsets.push_back(part_base[q] + w * n / W);
   }
   return out;
 }
