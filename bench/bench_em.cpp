@@ -6,9 +6,11 @@
 #include <armadillo>
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -142,7 +144,8 @@ void BM_FitScan(benchmark::State& state, bool opencl, int threads, int windows, 
 /// once and windowed (10 x 10) ten times, interleaved (5 windowed, the windowless, 5 windowed), so
 /// both see the same machine load; the counters are the mean time of each and their ratio (the
 /// paper: 1.22 s / 0.12 s = 10.2x on a 4-core i7-6500U). On a shared machine this ratio is far
-/// steadier than the ratio of two separate benchmarks run a minute apart.
+/// steadier than the ratio of two separate benchmarks run a minute apart. ratio_of_min compares
+/// the fastest fit of each.
 void BM_WindowedVsWindowless(benchmark::State& state, int threads) {
   const Scene& sc = scene();
   rt::Runtime runtime(options(false, threads));
@@ -158,18 +161,30 @@ void BM_WindowedVsWindowless(benchmark::State& state, int threads) {
   timed(windowed);  // warm-up
   timed(windowless);
   double t_windowed = 0.0, t_windowless = 0.0;
+  double min_windowed = std::numeric_limits<double>::infinity(), min_windowless = min_windowed;
   std::int64_t n_windowed = 0, n_windowless = 0;
+  auto run_windowed = [&] {
+    const double t = timed(windowed);
+    t_windowed += t;
+    min_windowed = std::min(min_windowed, t);
+    ++n_windowed;
+  };
   for (auto _ : state) {
-    for (int i = 0; i < 5; ++i) t_windowed += timed(windowed);
-    t_windowless += timed(windowless);
-    for (int i = 0; i < 5; ++i) t_windowed += timed(windowed);
-    n_windowed += 10;
-    n_windowless += 1;
+    for (int i = 0; i < 5; ++i) run_windowed();
+    const double t = timed(windowless);
+    t_windowless += t;
+    min_windowless = std::min(min_windowless, t);
+    ++n_windowless;
+    for (int i = 0; i < 5; ++i) run_windowed();
   }
   const double mw = t_windowed / static_cast<double>(n_windowed), ml = t_windowless / static_cast<double>(n_windowless);
   state.counters["windowed_ms"] = mw * 1e3;
   state.counters["windowless_ms"] = ml * 1e3;
   state.counters["ratio"] = ml / mw;
+  // Best of each: what either reaches when the machine lets it (robust to other tenants' bursts).
+  state.counters["windowed_min_ms"] = min_windowed * 1e3;
+  state.counters["windowless_min_ms"] = min_windowless * 1e3;
+  state.counters["ratio_of_min"] = min_windowless / min_windowed;
   state.SetLabel(runtime.describe() + ", windowless 1x" + std::to_string(windowless.components) + " / windowed " +
                  std::to_string(windowed.windows) + "x" + std::to_string(windowed.components));
 }

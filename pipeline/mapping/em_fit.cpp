@@ -172,9 +172,7 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
         l[i] = closer ? kk : l[i];
       }
     }
-    const bool changed = label != prev;
-    prev = label;
-    return changed;
+    return label != prev;
   };
   // The points of each cluster in point order (a stable counting sort by label): the per-cluster
   // sums below then run in registers, in the same order as a single pass over the points would
@@ -276,15 +274,31 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     }
     for (; q < K; ++q) tail(by_size[q], 0, 0.0, 0.0, 0.0);
   };
+  // Lloyd: the clusters' sums and counts are computed once from the first assignment; after that
+  // only the points whose label changed move their coordinates from one cluster's sum to the
+  // other's (after the first iterations few do), so no iteration groups the points again.
+  std::vector<std::size_t> count(K);
   assign();
-  for (int it = 0; it < config.kmeans_iter; ++it) {
+  prev = label;
+  if (config.kmeans_iter > 0) {
     group();
     cluster_sums();
-    for (std::size_t k = 0; k < K; ++k) {
-      const std::size_t count = first[k + 1] - first[k];
-      if (count > 0) centres[k] = (sums[k] / static_cast<double>(count)).cast<float>();
-    }
+    for (std::size_t k = 0; k < K; ++k) count[k] = first[k + 1] - first[k];
+  }
+  for (int it = 0; it < config.kmeans_iter; ++it) {
+    for (std::size_t k = 0; k < K; ++k)
+      if (count[k] > 0) centres[k] = (sums[k] / static_cast<double>(count[k])).cast<float>();
     if (!assign()) break;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint32_t from = prev[i], to = label[i];
+      if (from == to) continue;
+      const Eigen::Vector3d p(static_cast<double>(px[i]), static_cast<double>(py[i]), static_cast<double>(pz[i]));
+      sums[from] -= p;
+      sums[to] += p;
+      --count[from];
+      ++count[to];
+      prev[i] = to;
+    }
   }
 
   // Parameters from the hard responsibilities, as scikit-learn's _estimate_gaussian_parameters.
@@ -357,12 +371,30 @@ Eigen::Matrix3d cholesky_factor(Eigen::Matrix3d& cov, double floor) {
   return llt.matrixL();
 }
 
+/// The Cholesky factor L (lower, a = L L^T) of a symmetric 3x3 matrix in closed form, from its lower
+/// triangle (the M-step factorises every component every iteration; Eigen's LLT of a fixed 3x3 is a
+/// loop over dynamic-size blocks). False where a pivot is not positive (or NaN): not SPD.
+bool cholesky3(const Eigen::Matrix3d& a, Eigen::Matrix3d& L) {
+  const double d0 = a(0, 0);
+  if (!(d0 > 0.0)) return false;
+  const double l00 = std::sqrt(d0);
+  const double l10 = a(1, 0) / l00, l20 = a(2, 0) / l00;
+  const double d1 = a(1, 1) - l10 * l10;
+  if (!(d1 > 0.0)) return false;
+  const double l11 = std::sqrt(d1);
+  const double l21 = (a(2, 1) - l20 * l10) / l11;
+  const double d2 = a(2, 2) - (l20 * l20 + l21 * l21);
+  if (!(d2 > 0.0)) return false;
+  L << l00, 0.0, 0.0, l10, l11, 0.0, l20, l21, std::sqrt(d2);
+  return true;
+}
+
 /// make_spd(c, floor) and then cholesky_factor(c, floor): the same c and L, with one factorisation
 /// where make_spd's check succeeds (the M-step's usual case) instead of two.
 Eigen::Matrix3d spd_cholesky_factor(Eigen::Matrix3d& c, double floor) {
   c = 0.5 * (c + c.transpose()).eval();
-  Eigen::LLT<Eigen::Matrix3d> llt(c);
-  if (llt.info() == Eigen::Success && c.diagonal().minCoeff() >= floor) return llt.matrixL();
+  Eigen::Matrix3d L;
+  if (cholesky3(c, L) && c.diagonal().minCoeff() >= floor) return L;
   make_spd(c, floor);  // its symmetrisation is exact on a symmetric c: the same clamp as before
   return cholesky_factor(c, floor);
 }
