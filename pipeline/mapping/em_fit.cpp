@@ -472,19 +472,37 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
   auto load = [&](std::size_t w) {
     auto& bw = batch.windows[w];
     const float* p = windows.points.data() + 3 * std::size_t{bw.point_offset};
-    double sx = 0.0, sy = 0.0, sz = 0.0;
+    // The SoA copy with a finiteness flag (no early exit: branch-free), then each coordinate's sum
+    // in four interleaved double accumulators (independent chains of additions), (a0 + a1) +
+    // (a2 + a3): fixed by the window's points alone.
+    float* bx = batch.x.data() + bw.point_offset;
+    float* by = batch.y.data() + bw.point_offset;
+    float* bz = batch.z.data() + bw.point_offset;
     bool ok = true;
     for (std::uint32_t i = 0; i < bw.point_count; ++i) {
       const float x = p[3 * i], y = p[3 * i + 1], z = p[3 * i + 2];
-      ok = ok && std::isfinite(x) && std::isfinite(y) && std::isfinite(z);
-      batch.x[bw.point_offset + i] = x;
-      batch.y[bw.point_offset + i] = y;
-      batch.z[bw.point_offset + i] = z;
-      sx += static_cast<double>(x);
-      sy += static_cast<double>(y);
-      sz += static_cast<double>(z);
+      ok &= std::isfinite(x) & std::isfinite(y) & std::isfinite(z);
+      bx[i] = x;
+      by[i] = y;
+      bz[i] = z;
     }
     finite[w] = ok;
+    double ax[4] = {}, ay[4] = {}, az[4] = {};
+    std::uint32_t i = 0;
+    for (; i + 4 <= bw.point_count; i += 4)
+      for (std::uint32_t j = 0; j < 4; ++j) {
+        ax[j] += static_cast<double>(bx[i + j]);
+        ay[j] += static_cast<double>(by[i + j]);
+        az[j] += static_cast<double>(bz[i + j]);
+      }
+    for (std::uint32_t j = 0; i < bw.point_count; ++i, ++j) {
+      ax[j] += static_cast<double>(bx[i]);
+      ay[j] += static_cast<double>(by[i]);
+      az[j] += static_cast<double>(bz[i]);
+    }
+    const double sx = (ax[0] + ax[1]) + (ax[2] + ax[3]);
+    const double sy = (ay[0] + ay[1]) + (ay[2] + ay[3]);
+    const double sz = (az[0] + az[1]) + (az[2] + az[3]);
     if (bw.point_count == 0 || !ok) return;
     const auto n = static_cast<double>(bw.point_count);
     // The exact float centre the kernel subtracts, also in double (see round_to_float).
