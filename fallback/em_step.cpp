@@ -191,7 +191,7 @@ std::size_t em_window_scratch_size(const EmWindowView& w) {
   return chunks * (static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1);
 }
 
-void em_step_window(const EmStepArgs& a, std::uint32_t window, std::span<double> scratch) {
+void em_step_window(const EmStepArgs& a, std::uint32_t window, std::span<double> scratch, bool parallel_chunks) {
   const EmWindowView& w = a.windows[window];
   const std::uint32_t chunks = (w.point_count + kEmChunkPoints - 1) / kEmChunkPoints;
   const std::size_t width = static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1;
@@ -202,15 +202,15 @@ void em_step_window(const EmStepArgs& a, std::uint32_t window, std::span<double>
     std::fill_n(slot, width, 0.0);  // by the thread that fills it, while it is in its cache
     process_chunk(a, w, start, std::min(kEmChunkPoints, w.point_count - start), slot + 1, slot);
   };
-  if (chunks > 1) {
+  if (chunks > 1 && parallel_chunks) {
     tbb::parallel_for(
         tbb::blocked_range<std::uint32_t>(0, chunks, 1),
         [&](const tbb::blocked_range<std::uint32_t>& range) {
           for (std::uint32_t c = range.begin(); c != range.end(); ++c) run_chunk(c);
         },
         tbb::simple_partitioner());
-  } else if (chunks == 1) {
-    run_chunk(0);
+  } else {
+    for (std::uint32_t c = 0; c < chunks; ++c) run_chunk(c);
   }
   // The reduction of em_step, for this window alone: chunks in order.
   const std::size_t n = width - 1;

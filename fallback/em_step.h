@@ -41,8 +41,10 @@ std::size_t em_window_scratch_size(const EmWindowView& w);
 
 /// em_step for the single window args.windows[window] (args.active is not read): the same chunk
 /// partition, arithmetic and reduction order, so its statistics are bit-identical to em_step's.
-/// Chunks run in a nested tbb::parallel_for. Writes only that window's statistics and
-/// log-likelihood, so calls for different windows may run concurrently (each with its own scratch).
-void em_step_window(const EmStepArgs& args, std::uint32_t window, std::span<double> scratch);
+/// Chunks run in a nested tbb::parallel_for (parallel_chunks) or one after the other on the calling
+/// thread; the result is the same. Writes only that window's statistics and log-likelihood, so
+/// calls for different windows may run concurrently (each with its own scratch).
+void em_step_window(const EmStepArgs& args, std::uint32_t window, std::span<double> scratch,
+                    bool parallel_chunks = true);
 
 }  // namespace gmmx::fallback

@@ -127,7 +127,7 @@ void EmCpuWindows::prepare(EmStatistics& out) const {
 std::size_t EmCpuWindows::scratch_size(std::uint32_t w) const { return fallback::em_window_scratch_size(views_.at(w)); }
 
 void EmCpuWindows::step(std::uint32_t w, std::span<const float> constants, EmStatistics& out,
-                        std::span<double> scratch) const {
+                        std::span<double> scratch, bool parallel_chunks) const {
   if (w >= views_.size()) throw std::invalid_argument("em_step: window " + std::to_string(w) + " does not exist");
   check_constants_size(components_, constants);
   check_constants_finite(batch_.windows[w], constants);
@@ -135,7 +135,7 @@ void EmCpuWindows::step(std::uint32_t w, std::span<const float> constants, EmSta
     throw std::invalid_argument("em_step: statistics not prepared for this batch");
   const fallback::EmStepArgs args{batch_.x.data(), batch_.y.data(), batch_.z.data(), views_.data(), constants.data(),
                                   nullptr, 0, out.component.data(), out.log_likelihood.data()};
-  fallback::em_step_window(args, w, scratch);
+  fallback::em_step_window(args, w, scratch, parallel_chunks);
 }
 
 }  // namespace gmmx::rt

@@ -89,8 +89,10 @@ class EmCpuWindows {
   /// E-step and statistics of window w: writes its entries of out (prepared) and nothing else.
   /// Throws std::invalid_argument on a non-finite constant of the window, as em_step. Call inside
   /// the runtime's ThreadBudget (runtime.threads().run); its point chunks run in a nested
-  /// parallel_for; calls for different windows may run concurrently, each with its own scratch.
-  void step(std::uint32_t w, std::span<const float> constants, EmStatistics& out, std::span<double> scratch) const;
+  /// parallel_for (parallel_chunks; else on the calling thread, with the same result); calls for
+  /// different windows may run concurrently, each with its own scratch.
+  void step(std::uint32_t w, std::span<const float> constants, EmStatistics& out, std::span<double> scratch,
+            bool parallel_chunks = true) const;
 
  private:
   const EmBatch& batch_;

@@ -280,7 +280,7 @@ TEST(EmStepCpu, DeterministicWhateverTheThreadCount) {
   EXPECT_EQ(s1.log_likelihood, s2.log_likelihood);
 }
 
-TEST(EmStepCpu, PerWindowStepIsBitIdenticalToTheBatchedLaunch) {
+TEST(EmStepCpu, PerWindowStepIsBitIdenticalToTheBatchedLaunchWithOrWithoutNestedChunks) {
   // fit_windows on the CPU runs each window's EM loop as one task through rt::EmCpuWindows.
   const auto ws = test_windows(Eigen::Vector3d(1, 1, 1));
   const Built b = build(ws);
@@ -301,6 +301,17 @@ TEST(EmStepCpu, PerWindowStepIsBitIdenticalToTheBatchedLaunch) {
   });
   EXPECT_EQ(per_window.component, batched.component);
   EXPECT_EQ(per_window.log_likelihood, batched.log_likelihood);
+  // The chunks on the calling thread (fit_windows while windows wait in its queue): the same.
+  rt::EmStatistics serial;
+  cpu.prepare(serial);
+  r.threads().run([&] {
+    for (const std::uint32_t w : {1u, 3u, 0u, 2u, 4u}) {
+      std::vector<double> scratch(cpu.scratch_size(w));
+      cpu.step(w, b.constants, serial, scratch, /*parallel_chunks=*/false);
+    }
+  });
+  EXPECT_EQ(serial.component, batched.component);
+  EXPECT_EQ(serial.log_likelihood, batched.log_likelihood);
   auto nan_constants = b.constants;
   nan_constants[3] = std::nanf("");
   std::vector<double> scratch(cpu.scratch_size(0));

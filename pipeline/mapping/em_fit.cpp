@@ -622,16 +622,19 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
       const auto& wb = batch.windows[b];
       return std::uint64_t{wa.point_count} * wa.component_count > std::uint64_t{wb.point_count} * wb.component_count;
     });
+    std::atomic<std::size_t> next{0};
+    // While windows wait in the queue every thread has its own; a window's point chunks run on its
+    // thread (no nested parallel_for to set up and join each iteration). Once the queue is empty,
+    // idle threads share the remaining windows' chunks. Either way the statistics are the same.
     auto run_window = [&](std::uint32_t w) {
       initialise(w);
       std::vector<double> scratch(cpu.scratch_size(w));
       for (int it = 1; it <= config.max_iter; ++it) {
         prepare(w);
-        cpu.step(w, constants, stats, scratch);
+        cpu.step(w, constants, stats, scratch, next.load(std::memory_order_relaxed) >= active.size());
         if (!m_step(w, it, stats)) break;
       }
     };
-    std::atomic<std::size_t> next{0};
     auto worker = [&] {
       for (std::size_t i = next.fetch_add(1); i < active.size(); i = next.fetch_add(1)) run_window(active[i]);
     };
