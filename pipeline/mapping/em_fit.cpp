@@ -275,8 +275,9 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     for (; q < K; ++q) tail(by_size[q], 0, 0.0, 0.0, 0.0);
   };
   // Lloyd: the clusters' sums and counts are computed once from the first assignment; after that
-  // only the points whose label changed move their coordinates from one cluster's sum to the
-  // other's (after the first iterations few do), so no iteration groups the points again.
+  // only the points whose label changed move their coordinates from one cluster's double sum to
+  // the other's, so no iteration groups the points again (the centres are floats: the rounding of
+  // these updates does not reach them in practice; the final parameters below are summed afresh).
   std::vector<std::size_t> count(K);
   assign();
   prev = label;
