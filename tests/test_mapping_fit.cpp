@@ -348,7 +348,7 @@ TEST(Split, AzimuthWindowsAreConsecutiveSectors) {
 TEST(Split, AzimuthWindowsAreAStableSortWhateverTheThreadCount) {
   constexpr int kDirs = 3001, kRanges = 4;  // 12,004 points: three blocks and a partial one
   Points p(3, kDirs * kRanges);
-  std::vector<int> dir_of(static_cast<std::size_t>(p.cols())), range_of(dir_of.size());
+  std::vector<int> dir_of(static_cast<std::size_t>(p.cols()));
   for (int i = 0; i < p.cols(); ++i) {
     // Scrambled directions (a, b) with small integer coordinates, each at ranges 1..4 spread over
     // the scan: k * (a, b) has exactly the pseudo-angle of (a, b), so same-azimuth points tie.
@@ -358,7 +358,6 @@ TEST(Split, AzimuthWindowsAreAStableSortWhateverTheThreadCount) {
     const int aa = (a == 0 && b == 0) ? 1 : a;
     p.col(i) = Eigen::Vector3f(static_cast<float>(k * aa), static_cast<float>(k * b), static_cast<float>(d));  // z = d: unique points
     dir_of[static_cast<std::size_t>(i)] = d;
-    range_of[static_cast<std::size_t>(i)] = k;
   }
   auto azimuth = [](const Eigen::Vector3f& q) {
     double a = std::atan2(static_cast<double>(q.y()), static_cast<double>(q.x()));
@@ -433,37 +432,38 @@ TEST(Kmeans, SeparatedClustersGiveTheirSampleStatistics) {
   mapping::EmConfig cfg;
   const auto g = mapping::initialise_kmeanspp(p, K, cfg, 3);
   ASSERT_EQ(static_cast<int>(g.size()), K);
+  // Each cluster's sample count, mean and biased covariance + reg_covar.
+  std::vector<double> count(static_cast<std::size_t>(K), 0.0);
+  std::vector<Eigen::Vector3d> mean(static_cast<std::size_t>(K), Eigen::Vector3d::Zero());
+  std::vector<Eigen::Matrix3d> cov(static_cast<std::size_t>(K), Eigen::Matrix3d::Zero());
+  for (const auto& [lab, q] : pts) {
+    count[static_cast<std::size_t>(lab)] += 1.0;
+    mean[static_cast<std::size_t>(lab)] += q.cast<double>();
+  }
+  for (int k = 0; k < K; ++k) mean[static_cast<std::size_t>(k)] /= count[static_cast<std::size_t>(k)];
+  for (const auto& [lab, q] : pts) {
+    const Eigen::Vector3d d = q.cast<double>() - mean[static_cast<std::size_t>(lab)];
+    cov[static_cast<std::size_t>(lab)] += d * d.transpose();
+  }
+  for (int k = 0; k < K; ++k) {
+    cov[static_cast<std::size_t>(k)] /= count[static_cast<std::size_t>(k)];
+    cov[static_cast<std::size_t>(k)].diagonal().array() += cfg.reg_covar;
+  }
   std::vector<int> matched(static_cast<std::size_t>(K), 0);
   const double n = static_cast<double>(pts.size());
   for (int c = 0; c < K; ++c) {
+    const auto cc = static_cast<std::size_t>(c);
     // The cluster whose sample mean this component has.
     int k = -1;
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    double nk = 0.0;
     for (int cand = 0; cand < K && k < 0; ++cand) {
-      Eigen::Vector3d m = Eigen::Vector3d::Zero();
-      double cnt = 0.0;
-      for (const auto& [lab, q] : pts)
-        if (lab == cand) {
-          m += q.cast<double>();
-          cnt += 1.0;
-        }
-      m /= cnt;
-      if ((m - g.means[static_cast<std::size_t>(c)]).norm() < 1e-9 * (1.0 + m.norm())) {
-        k = cand;
-        mean = m;
-        nk = cnt;
-      }
+      const Eigen::Vector3d& m = mean[static_cast<std::size_t>(cand)];
+      if ((m - g.means[cc]).norm() < 1e-9 * (1.0 + m.norm())) k = cand;
     }
     ASSERT_GE(k, 0) << "component " << c << " is no cluster's sample mean";
-    ++matched[static_cast<std::size_t>(k)];
-    for (const auto& [lab, q] : pts)
-      if (lab == k) cov += (q.cast<double>() - mean) * (q.cast<double>() - mean).transpose();
-    cov /= nk;
-    cov.diagonal().array() += cfg.reg_covar;
-    EXPECT_LT((g.covariances[static_cast<std::size_t>(c)] - cov).norm(), 1e-9 * (1.0 + cov.norm())) << "cluster " << k;
-    EXPECT_NEAR(g.weights[static_cast<std::size_t>(c)], nk / n, 1e-12) << "cluster " << k;
+    const auto kk = static_cast<std::size_t>(k);
+    ++matched[kk];
+    EXPECT_LT((g.covariances[cc] - cov[kk]).norm(), 1e-9 * (1.0 + cov[kk].norm())) << "cluster " << k;
+    EXPECT_NEAR(g.weights[cc], count[kk] / n, 1e-12) << "cluster " << k;
   }
   for (int k = 0; k < K; ++k) EXPECT_EQ(matched[static_cast<std::size_t>(k)], 1) << "cluster " << k;
 }

@@ -184,43 +184,31 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
   std::vector<std::size_t> first(K + 1);
   std::vector<std::size_t> cursor(4 * K);
   auto group = [&] {
-    const std::size_t L = n / 4;
-    const std::uint32_t* l0 = label.data();
-    const std::uint32_t* l1 = l0 + L;
-    const std::uint32_t* l2 = l1 + L;
-    const std::uint32_t* l3 = l2 + L;
-    std::size_t* h0 = cursor.data();
-    std::size_t* h1 = h0 + K;
-    std::size_t* h2 = h1 + K;
-    std::size_t* h3 = h2 + K;
+    const std::size_t L = n / 4;  // quarter q: points [q L, (q + 1) L), the last also [4 L, n)
+    std::size_t* h[4];
+    for (std::size_t q = 0; q < 4; ++q) h[q] = cursor.data() + q * K;
     std::fill(cursor.begin(), cursor.end(), 0);
-    for (std::size_t j = 0; j < L; ++j) {
-      ++h0[l0[j]];
-      ++h1[l1[j]];
-      ++h2[l2[j]];
-      ++h3[l3[j]];
-    }
-    for (std::size_t i = 4 * L; i < n; ++i) ++h3[label[i]];
+    for (std::size_t j = 0; j < L; ++j)
+      for (std::size_t q = 0; q < 4; ++q) ++h[q][label[q * L + j]];
+    for (std::size_t i = 4 * L; i < n; ++i) ++h[3][label[i]];
     // Counts -> each quarter's first slot per cluster.
     first[0] = 0;
     for (std::size_t k = 0; k < K; ++k) {
-      const std::size_t c0 = h0[k], c1 = h1[k], c2 = h2[k], c3 = h3[k];
-      h0[k] = first[k];
-      h1[k] = h0[k] + c0;
-      h2[k] = h1[k] + c1;
-      h3[k] = h2[k] + c2;
-      first[k + 1] = h3[k] + c3;
+      std::size_t next = first[k];
+      for (std::size_t q = 0; q < 4; ++q) {
+        const std::size_t c = h[q][k];
+        h[q][k] = next;
+        next += c;
+      }
+      first[k + 1] = next;
     }
     std::uint32_t* m = member.data();
-    const auto i1 = static_cast<std::uint32_t>(L), i2 = static_cast<std::uint32_t>(2 * L),
-               i3 = static_cast<std::uint32_t>(3 * L);
-    for (std::uint32_t j = 0; j < L; ++j) {
-      m[h0[l0[j]]++] = j;
-      m[h1[l1[j]]++] = i1 + j;
-      m[h2[l2[j]]++] = i2 + j;
-      m[h3[l3[j]]++] = i3 + j;
-    }
-    for (std::size_t i = 4 * L; i < n; ++i) m[h3[label[i]]++] = static_cast<std::uint32_t>(i);
+    for (std::size_t j = 0; j < L; ++j)
+      for (std::size_t q = 0; q < 4; ++q) {
+        const std::size_t i = q * L + j;
+        m[h[q][label[i]]++] = static_cast<std::uint32_t>(i);
+      }
+    for (std::size_t i = 4 * L; i < n; ++i) m[h[3][label[i]]++] = static_cast<std::uint32_t>(i);
   };
   // sums[k] = the sum of cluster k's points, added in point order (exactly one pass per cluster).
   // Four clusters of similar size run in lockstep, so twelve independent chains of additions
@@ -244,33 +232,18 @@ WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConf
     };
     std::size_t q = 0;
     for (; q + 4 <= K; q += 4) {
-      const std::size_t k0 = by_size[q], k1 = by_size[q + 1], k2 = by_size[q + 2], k3 = by_size[q + 3];
-      const std::uint32_t* m0 = member.data() + first[k0];
-      const std::uint32_t* m1 = member.data() + first[k1];
-      const std::uint32_t* m2 = member.data() + first[k2];
-      const std::uint32_t* m3 = member.data() + first[k3];
-      const std::size_t common = first[k0 + 1] - first[k0];  // the smallest of the four
-      double ax = 0.0, ay = 0.0, az = 0.0, bx = 0.0, by = 0.0, bz = 0.0;
-      double cx = 0.0, cy = 0.0, cz = 0.0, dx = 0.0, dy = 0.0, dz = 0.0;
-      for (std::size_t j = 0; j < common; ++j) {
-        const std::uint32_t i0 = m0[j], i1 = m1[j], i2 = m2[j], i3 = m3[j];
-        ax += static_cast<double>(px[i0]);
-        ay += static_cast<double>(py[i0]);
-        az += static_cast<double>(pz[i0]);
-        bx += static_cast<double>(px[i1]);
-        by += static_cast<double>(py[i1]);
-        bz += static_cast<double>(pz[i1]);
-        cx += static_cast<double>(px[i2]);
-        cy += static_cast<double>(py[i2]);
-        cz += static_cast<double>(pz[i2]);
-        dx += static_cast<double>(px[i3]);
-        dy += static_cast<double>(py[i3]);
-        dz += static_cast<double>(pz[i3]);
-      }
-      tail(k0, common, ax, ay, az);
-      tail(k1, common, bx, by, bz);
-      tail(k2, common, cx, cy, cz);
-      tail(k3, common, dx, dy, dz);
+      const std::uint32_t* m[4];
+      for (std::size_t c = 0; c < 4; ++c) m[c] = member.data() + first[by_size[q + c]];
+      const std::size_t common = first[by_size[q] + 1] - first[by_size[q]];  // the smallest of the four
+      double acc[4][3] = {};
+      for (std::size_t j = 0; j < common; ++j)
+        for (std::size_t c = 0; c < 4; ++c) {
+          const std::uint32_t i = m[c][j];
+          acc[c][0] += static_cast<double>(px[i]);
+          acc[c][1] += static_cast<double>(py[i]);
+          acc[c][2] += static_cast<double>(pz[i]);
+        }
+      for (std::size_t c = 0; c < 4; ++c) tail(by_size[q + c], common, acc[c][0], acc[c][1], acc[c][2]);
     }
     for (; q < K; ++q) tail(by_size[q], 0, 0.0, 0.0, 0.0);
   };
@@ -468,7 +441,7 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
     comp_offset += bw.component_count;
   }
   // Per window, in parallel (the windows cover all points): the finiteness check, the SoA copy
-  // and the centre, each window's sum in point order (so the same for any thread count).
+  // and the centre, each fixed by the window's points alone (so the same for any thread count).
   std::vector<std::uint8_t> finite(W, 1);
   auto load = [&](std::size_t w) {
     auto& bw = batch.windows[w];

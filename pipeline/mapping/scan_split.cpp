@@ -22,7 +22,8 @@ void validate(const MappingConfig& c) {
   if (c.components < 1) throw std::invalid_argument("components must be >= 1");
 }
 
-/// Returns per block of the split (fixed: the output does not depend on the thread count).
+/// Points per block of the split and of the azimuth sort (fixed: the output does not depend on the
+/// thread count).
 constexpr Eigen::Index kSplitBlock = 4096;
 
 /// The sector of (x, y) among `sectors` equal sectors of a pseudo-angle in [0, 4) that is monotone
