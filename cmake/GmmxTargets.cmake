@@ -4,7 +4,11 @@ function(gmmx_set_target_properties target)
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wunused -Woverloaded-virtual
     -Wnull-dereference -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough -Werror
-    -fno-omit-frame-pointer)
+    -fno-omit-frame-pointer
+    # The SIMD kernels pass GCC vector types between inline functions of their own translation
+    # unit; on a CPU narrower than the vector (AVX2 for a 16-lane float vector) GCC notes that the
+    # ABI of such a call differs from an AVX-512 build's. Nothing crosses a library boundary.
+    -Wno-psabi)
   if(GMMX_NATIVE)
     target_compile_options(${target} PRIVATE -march=native)
   endif()
