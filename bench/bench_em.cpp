@@ -38,7 +38,7 @@ const Scene& scene() {
   static const Scene s = [] {
     Scene sc;
     sc.frame = mapping::synthetic_scan();
-    const auto split = mapping::split_scan(sc.frame, sc.cfg);
+    const auto split = mapping::split_scan(sc.frame, SensorModel{}, sc.cfg);
     const auto occ = mapping::azimuth_windows(split.occupied, sc.cfg.windows);
     const auto fre = mapping::azimuth_windows(split.free, sc.cfg.windows);
     sc.windows.points.resize(3, occ.points.cols() + fre.points.cols());
@@ -130,9 +130,9 @@ void BM_FitScan(benchmark::State& state, bool opencl, int threads, int windows, 
   mapping::MappingConfig cfg = sc.cfg;
   cfg.windows = windows;
   cfg.components = components;
-  auto r = mapping::fit_scan(runtime, sc.frame, cfg);  // warm-up
+  auto r = mapping::fit_scan(runtime, sc.frame, SensorModel{}, cfg);  // warm-up
   for (auto _ : state) {
-    r = mapping::fit_scan(runtime, sc.frame, cfg);
+    r = mapping::fit_scan(runtime, sc.frame, SensorModel{}, cfg);
     benchmark::DoNotOptimize(r.occupied.components.data());
   }
   state.counters["scans_per_s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
@@ -154,7 +154,7 @@ void BM_WindowedVsWindowless(benchmark::State& state, int threads) {
   windowless.components = windowed.windows * windowed.components;
   auto timed = [&](const mapping::MappingConfig& cfg) {
     const auto t0 = std::chrono::steady_clock::now();
-    auto r = mapping::fit_scan(runtime, sc.frame, cfg);
+    auto r = mapping::fit_scan(runtime, sc.frame, SensorModel{}, cfg);
     benchmark::DoNotOptimize(r.occupied.components.data());
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };

@@ -120,7 +120,7 @@ void BM_RecenterReconstruct(benchmark::State& state, rt::RuntimeOptions options,
   // the timer paused), so each timed recenter fills the slab x in [c - 11, c - 10) m, 55 keyframes
   // around it. (Alternating +1 m and back, as before, timed an empty +x slab every other iteration.)
   const Eigen::Vector3d centre = map.keyframes()[100].T_W_S.translation();
-  LocalGrid start(LocalGridConfig{}, centre);
+  LocalGrid start(LocalGridConfig{}, SensorModel{}, centre);
   reconstruct_region(runtime, map, start);
   LocalGrid grid = start;
   std::size_t samples = 0, cells = 0, keyframes = 0;

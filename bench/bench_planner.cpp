@@ -197,9 +197,7 @@ void BM_Csqmi(benchmark::State& state, bool opencl) {
   const auto beams = rt::lidar_beam_subset(cfg.beam_elevations, cfg.beam_azimuths, static_cast<float>(cfg.beam_half_fov_rad));
   const std::size_t cells = g.spec.cell_count();
   const rt::CsqmiGrid cg{{g.log_odds.data(), cells}, {g.observed.data(), cells}, g.spec.dims, g.spec.origin, g.spec.resolution_m};
-  rt::CsqmiParams params = cfg.csqmi;
-  params.certain_free_log_odds = cfg.certain_free_log_odds;
-  params.certain_occupied_log_odds = cfg.certain_occupied_log_odds;
+  const rt::CsqmiParams params = cfg.csqmi_params(SensorModel{});
   std::vector<double> info(cands.size());
   rt::csqmi(*runtime, cg, params, endpoints, beams, info);  // warm-up
   for (auto _ : state) {

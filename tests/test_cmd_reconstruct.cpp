@@ -36,7 +36,7 @@ const Fixture& fixture() {
     x.dir = test::temp_dir("cmd_reconstruct");
     rt::Runtime runtime(rt::RuntimeOptions{rt::BackendChoice::Cpu, -1, 0, false, true});
     const Frame frame = mapping::synthetic_scan();
-    x.keyframe = mapping::fit_scan(runtime, frame, mapping::MappingConfig{}).keyframe(frame, 0);
+    x.keyframe = mapping::fit_scan(runtime, frame, SensorModel{}, mapping::MappingConfig{}).keyframe(frame, 0);
     x.map_path = x.dir + "/room.gmmx";
     link::save_map(x.map_path, std::span<const Keyframe>(&x.keyframe, 1));
     x.box.min = {-5.0f, -4.0f, -1.4f};

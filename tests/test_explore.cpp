@@ -31,7 +31,7 @@ ExploreRun run_explorer(explore::MapMode mode, double duration_s, int threads, s
   static const sim::World world = sim::load_world("cave", 1);
   rt::Runtime runtime(cpu(threads));
   explore::ExplorerConfig config;
-  config.mode = mode;
+  config.onboard.mode = mode;
   config.duration_s = duration_s;
   config.seed = seed;
   explore::Explorer explorer(runtime, world, world.starts.front(), config);

@@ -26,7 +26,7 @@ Keyframe fitted_keyframe() {
   mapping::MappingConfig cfg;
   cfg.windows = 3;
   cfg.components = 4;
-  return mapping::fit_scan(runtime, frame, cfg).keyframe(frame, 42);
+  return mapping::fit_scan(runtime, frame, SensorModel{}, cfg).keyframe(frame, 42);
 }
 
 void expect_same(const Gmm& a, const Gmm& b) {

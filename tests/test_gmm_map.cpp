@@ -86,7 +86,7 @@ void check_against_brute_force(const test::BackendCase& backend, SubmapCandidate
   GmmMap map(cfg);
   std::size_t total_hits = 0;
   for (std::uint64_t id = 0; id < 60; ++id) {
-    map.add(random_keyframe(rng, id, 25.0f, map.config().r_max_m));
+    map.add(random_keyframe(rng, id, 25.0f, SensorModel{}.r_max_m));
     if (id % 6 != 5) continue;
     for (int q = 0; q < 4; ++q) {
       // 1-3 boxes like a recenter's novel slabs: thin in one axis, grid-sized in the others.
@@ -194,9 +194,9 @@ TEST(GmmMap, KeyframePolicyUsesTheBox) {
   EXPECT_EQ(map.size(), 1u);
   EXPECT_EQ(map.component_count(), 0u);
   EXPECT_THROW((void)map.is_new_keyframe(Eigen::Vector3d(std::nan(""), 0, 0)), std::invalid_argument);
-  GmmMapConfig cfg;
-  cfg.r_max_m = -1;
-  EXPECT_THROW(GmmMap{cfg}, std::invalid_argument);
+  SensorModel sensor;
+  sensor.r_max_m = -1;
+  EXPECT_THROW(GmmMap(GmmMapConfig{}, sensor), std::invalid_argument);
 }
 
 TEST(GmmMap, EmptyMapAndBoxes) {

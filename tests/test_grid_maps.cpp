@@ -59,7 +59,7 @@ TEST(LocalGrid, DefaultsFollowThePaperAndOctomap) {
   EXPECT_FLOAT_EQ(g.log_odds_params().hit, std::log(0.7f / 0.3f));
   EXPECT_FLOAT_EQ(g.log_odds_params().clamp_max, std::log(0.971f / 0.029f));
   // The centre cell holds the centre; the origin is on the lattice.
-  LocalGrid h(LocalGridConfig{}, Eigen::Vector3d(3.05, -7.3, 1.01));
+  LocalGrid h(LocalGridConfig{}, SensorModel{}, Eigen::Vector3d(3.05, -7.3, 1.01));
   const Eigen::Vector3i c = h.spec().cell_of(Eigen::Vector3f(3.05f, -7.3f, 1.01f));
   EXPECT_EQ(c, h.center_cell());
   const Eigen::Vector3f k = h.spec().origin / 0.2f;
@@ -75,8 +75,9 @@ TEST(LocalGrid, RejectsBadConfigAndPositions) {
   c.size_m.y() = -1.0f;
   EXPECT_THROW(LocalGrid{c}, std::invalid_argument);
   c = {};
-  c.p_hit = 0.4;
-  EXPECT_THROW(LocalGrid{c}, std::invalid_argument);
+  SensorModel bad;
+  bad.p_hit = 0.4;
+  EXPECT_THROW(LocalGrid(c, bad), std::invalid_argument);
   c = {};
   c.size_m = Eigen::Vector3f(1e4f, 1e4f, 1e4f);
   EXPECT_THROW(LocalGrid{c}, std::invalid_argument);
@@ -92,7 +93,7 @@ TEST(LocalGrid, NovelBoxesExactlyCoverTheNewRegionAndOverlapIsCopied) {
   cfg.size_m = Eigen::Vector3f(4.0f, 3.0f, 2.4f);  // 20 x 15 x 12 cells
   cfg.resolution_m = 0.2f;
   Rng rng(21);
-  LocalGrid g(cfg, Eigen::Vector3d(0.3, -0.2, 0.1));
+  LocalGrid g(cfg, SensorModel{}, Eigen::Vector3d(0.3, -0.2, 0.1));
   // Known random content, so the copy is checked value by value.
   auto fill = [&] {
     auto lo = g.log_odds();

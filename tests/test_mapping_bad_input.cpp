@@ -31,9 +31,10 @@ class BadInput : public ::testing::TestWithParam<test::BackendCase> {
     mapping::MappingConfig cfg;
     cfg.windows = windows;
     cfg.components = components;
-    cfg.r_max_m = r_max;
     cfg.em.reg_covar = reg;
-    return mapping::fit_scan(runtime, f, cfg);
+    SensorModel sensor;
+    sensor.r_max_m = r_max;
+    return mapping::fit_scan(runtime, f, sensor, cfg);
   }
 };
 
@@ -151,12 +152,15 @@ TEST(BadConfig, IsRejectedWithAClearError) {
   auto expect_bad = [&](auto edit) {
     mapping::MappingConfig c;
     edit(c);
-    EXPECT_THROW(mapping::fit_scan(runtime, f, c), std::invalid_argument);
+    EXPECT_THROW(mapping::fit_scan(runtime, f, SensorModel{}, c), std::invalid_argument);
   };
   expect_bad([](mapping::MappingConfig& c) { c.windows = 0; });
   expect_bad([](mapping::MappingConfig& c) { c.components = 0; });
-  expect_bad([](mapping::MappingConfig& c) { c.r_max_m = -1.0; });
-  expect_bad([](mapping::MappingConfig& c) { c.r_max_m = std::nan(""); });
+  for (const double r_max : {-1.0, 0.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    SensorModel sensor;
+    sensor.r_max_m = r_max;
+    EXPECT_THROW(mapping::fit_scan(runtime, f, sensor, mapping::MappingConfig{}), std::invalid_argument) << r_max;
+  }
   expect_bad([](mapping::MappingConfig& c) { c.em.max_iter = 0; });
   expect_bad([](mapping::MappingConfig& c) { c.em.tol = -1.0; });
   expect_bad([](mapping::MappingConfig& c) { c.em.reg_covar = std::numeric_limits<double>::infinity(); });

@@ -167,7 +167,7 @@ TEST_P(MappingFit, SyntheticScanWindowsMatchReferenceEm) {
   rt::Runtime runtime(GetParam().options);
   const Frame frame = mapping::synthetic_scan();
   mapping::MappingConfig cfg;
-  const auto split = mapping::split_scan(frame, cfg);
+  const auto split = mapping::split_scan(frame, SensorModel{}, cfg);
   const auto wp = mapping::azimuth_windows(split.occupied, cfg.windows);
   const auto fits = mapping::fit_windows(runtime, wp, cfg.components, cfg.em);
   // The reference on three windows (it is slow), for the same start and iteration count.
@@ -192,8 +192,8 @@ TEST_P(MappingFit, SyntheticScanGivesValidKeyframeGmms) {
   Frame frame = mapping::synthetic_scan();
   frame.T_W_S = Eigen::Translation3d(10.0, -5.0, 2.0) * Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ());
   mapping::MappingConfig cfg;
-  const auto r = mapping::fit_scan(runtime, frame, cfg);
-  const auto split = mapping::split_scan(frame, cfg);
+  const auto r = mapping::fit_scan(runtime, frame, SensorModel{}, cfg);
+  const auto split = mapping::split_scan(frame, SensorModel{}, cfg);
   EXPECT_EQ(r.occupied.support, static_cast<std::uint64_t>(split.occupied.cols()));
   EXPECT_EQ(r.free.support, static_cast<std::uint64_t>(split.free.cols()));
   EXPECT_EQ(r.occupied.size(), 100u);
@@ -204,7 +204,7 @@ TEST_P(MappingFit, SyntheticScanGivesValidKeyframeGmms) {
   // World frame: every free component lies at r_max from the sensor origin (within its spread).
   for (const auto& c : r.free.components) {
     const double d = (c.mean_vec().cast<double>() - frame.T_W_S.translation()).norm();
-    EXPECT_NEAR(d, cfg.r_max_m, 0.5);
+    EXPECT_NEAR(d, SensorModel{}.r_max_m, 0.5);
   }
   // The fitted density explains the occupied points far better than a broad Gaussian would.
   double ll = 0.0;
@@ -225,7 +225,7 @@ TEST(FitScanCpu, KeyframeIsBitIdenticalWhateverTheThreadCount) {
     o.backend = rt::BackendChoice::Cpu;
     o.threads = threads;
     rt::Runtime runtime(o);
-    return mapping::fit_scan(runtime, frame, cfg);
+    return mapping::fit_scan(runtime, frame, SensorModel{}, cfg);
   };
   auto same = [](const Gmm& a, const Gmm& b) {
     if (a.support != b.support || a.size() != b.size()) return false;
@@ -291,7 +291,7 @@ TEST(Merge, ScanFitWeightsAreTheWindowWeightsScaledBySupport) {
   rt::Runtime runtime(o);
   const Frame frame = mapping::synthetic_scan();
   mapping::MappingConfig cfg;
-  const auto r = mapping::fit_scan(runtime, frame, cfg);
+  const auto r = mapping::fit_scan(runtime, frame, SensorModel{}, cfg);
   double sum = 0.0;
   std::size_t k = 0;
   for (const auto& w : r.occupied_windows) {
@@ -314,7 +314,7 @@ TEST(Split, FarReturnsAndNoReturnsBecomeFreePointsAtRmax) {
   f.no_return_dirs.resize(3, 2);
   f.no_return_dirs << 0, 0, 0, 0, 2, 0;  // +z (not unit), and a zero direction
   mapping::MappingConfig cfg;
-  const auto s = mapping::split_scan(f, cfg);
+  const auto s = mapping::split_scan(f, SensorModel{}, cfg);
   ASSERT_EQ(s.occupied.cols(), 1);
   EXPECT_EQ(s.occupied.col(0), Eigen::Vector3f(1, 0, 0));
   ASSERT_EQ(s.free.cols(), 4);  // 10 m, two at exactly r_max (>= r_max is free), one no-return
@@ -474,10 +474,11 @@ TEST(Velodyne, HeldOutLikelihoodIsCloseToScikitLearn) {
   // Occupied points of a 20 m mapping range (the HDL-32 scan is sparse within 5 m); every 5th
   // point is held out.
   mapping::MappingConfig cfg;
-  cfg.r_max_m = 20.0;
+  SensorModel sensor;
+  sensor.r_max_m = 20.0;
   Frame frame;
   frame.points = cloud.points;
-  const auto split = mapping::split_scan(frame, cfg);
+  const auto split = mapping::split_scan(frame, sensor, cfg);
   std::vector<Eigen::Index> train_idx, test_idx;
   for (Eigen::Index i = 0; i < split.occupied.cols(); ++i) (i % 5 == 4 ? test_idx : train_idx).push_back(i);
   Points train(3, static_cast<Eigen::Index>(train_idx.size())), held(3, static_cast<Eigen::Index>(test_idx.size()));

@@ -248,7 +248,7 @@ TEST_P(Raytrace, BatchSemantics) {
   rt::Runtime runtime(GetParam().options);
   LocalGridConfig cfg;
   cfg.size_m = Eigen::Vector3f(4.0f, 4.0f, 4.0f);
-  LocalGrid grid(cfg, Eigen::Vector3d(0.1, 0.1, 0.1));  // cells [-2, 2) per axis at 0.2 m
+  LocalGrid grid(cfg, SensorModel{}, Eigen::Vector3d(0.1, 0.1, 0.1));  // cells [-2, 2) per axis at 0.2 m
   const rt::LogOddsParams p = grid.log_odds_params();
   auto cell = [&](float x, float y, float z) { return grid.spec().linear(grid.spec().cell_of({x, y, z}).x(),
                                                                         grid.spec().cell_of({x, y, z}).y(),
@@ -493,7 +493,7 @@ TEST(RaytraceOracle, AgreesWithOctomapInsertPointCloud) {
   LocalGridConfig cfg;
   cfg.size_m = Eigen::Vector3f(12.0f, 12.0f, 6.0f);
   cfg.resolution_m = 0.2f;
-  LocalGrid grid(cfg, Eigen::Vector3d(0.0, 0.0, 0.0));  // lattice anchor 0: boundaries coincide with OctoMap's
+  LocalGrid grid(cfg, SensorModel{}, Eigen::Vector3d(0.0, 0.0, 0.0));  // lattice anchor 0: boundaries coincide with OctoMap's
   octomap::OcTree tree(0.2);
   Philox rng(5);
   const float max_range = 4.5f;

@@ -43,7 +43,7 @@ GmmMap synthetic_map(rt::Runtime& runtime, int count) {
     Frame f = mapping::synthetic_scan(sc);
     f.T_W_S.translation() = Eigen::Vector3d(3.0 * i, 0.5 * i, 0.0);
     f.t = i;
-    const auto fit = mapping::fit_scan(runtime, f, cfg);
+    const auto fit = mapping::fit_scan(runtime, f, SensorModel{}, cfg);
     map.add(fit.keyframe(f, std::uint64_t(i)));
   }
   return map;
@@ -54,7 +54,7 @@ TEST(Reconstruction, NovelBoxesTouchOnlyNovelCellsAndMatchAFullReconstruction) {
   const GmmMap map = synthetic_map(runtime, 3);
   LocalGridConfig gc;
   gc.size_m = {12.0f, 12.0f, 6.0f};
-  LocalGrid moving(gc, Eigen::Vector3d(1.0, 0.0, 0.0));
+  LocalGrid moving(gc, SensorModel{}, Eigen::Vector3d(1.0, 0.0, 0.0));
   const auto s0 = reconstruct_region(runtime, map, moving);
   EXPECT_GT(s0.cells_occupied, 100u);
   const Eigen::Vector3i shift_cells(5, -3, 1);
@@ -83,7 +83,7 @@ TEST(Reconstruction, NovelBoxesTouchOnlyNovelCellsAndMatchAFullReconstruction) {
     }
   }
   // A fresh grid at the new position, reconstructed whole, agrees on the novel cells.
-  LocalGrid fresh(gc, p1);
+  LocalGrid fresh(gc, SensorModel{}, p1);
   ASSERT_EQ(fresh.origin_key(), moving.origin_key());
   reconstruct_region(runtime, map, fresh);
   const GridView a = moving.view(), b = fresh.view();
@@ -102,7 +102,7 @@ TEST(Reconstruction, InsertKeyframeSamplesTheSupportAndIsDeterministic) {
   auto runtime = cpu_runtime();
   mapping::MappingConfig cfg;
   const Frame f = mapping::synthetic_scan();
-  const Keyframe kf = mapping::fit_scan(runtime, f, cfg).keyframe(f, 7);
+  const Keyframe kf = mapping::fit_scan(runtime, f, SensorModel{}, cfg).keyframe(f, 7);
   LocalGrid g1, g2;
   ReconstructionOptions o;
   o.seed = 3;
@@ -135,7 +135,7 @@ double round_trip_auc(const std::string& path, const Box& box) {
   Frame f;
   f.points = cloud.points;
   mapping::MappingConfig cfg;
-  const auto fit = mapping::fit_scan(runtime, f, cfg);
+  const auto fit = mapping::fit_scan(runtime, f, SensorModel{}, cfg);
   const Keyframe sent = fit.keyframe(f, 1);
   const auto bytes = encode_keyframe(sent);
   const Keyframe received = decode_keyframe(bytes);
@@ -144,7 +144,6 @@ double round_trip_auc(const std::string& path, const Box& box) {
   ReferenceGridConfig rc;
   rc.box = box;
   rc.resolution_m = 0.2f;
-  rc.r_max_m = float(cfg.r_max_m);
   const Frame frames[] = {f};
   const LocalGrid reference = reference_grid(runtime, frames, rc);
   LocalGridConfig gc;

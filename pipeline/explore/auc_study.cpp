@@ -18,9 +18,10 @@ struct TimedFit {
   double seconds = 0.0;
 };
 
-TimedFit timed_fit(rt::Runtime& runtime, const Frame& frame, const mapping::MappingConfig& config) {
+TimedFit timed_fit(rt::Runtime& runtime, const Frame& frame, const SensorModel& sensor,
+                   const mapping::MappingConfig& config) {
   const auto t0 = std::chrono::steady_clock::now();
-  const mapping::FitResult fit = mapping::fit_scan(runtime, frame, config);
+  const mapping::FitResult fit = mapping::fit_scan(runtime, frame, sensor, config);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return {fit.keyframe(frame, 0), s};
 }
@@ -39,18 +40,17 @@ AucStudyResult auc_study(rt::Runtime& runtime, const Frame& frame, const AucStud
   result.windows = config.windowed.windows;
   result.components_per_window = config.windowed.components;
   result.points = static_cast<std::size_t>(frame.points.cols() + frame.no_return_dirs.cols());
-  TimedFit windowed = timed_fit(runtime, frame, config.windowed);
-  TimedFit whole = timed_fit(runtime, frame, windowless);
+  TimedFit windowed = timed_fit(runtime, frame, config.sensor, config.windowed);
+  TimedFit whole = timed_fit(runtime, frame, config.sensor, windowless);
   result.fit_windowed_s = windowed.seconds;
   result.fit_windowless_s = whole.seconds;
 
-  GmmMapConfig map_config;
-  map_config.r_max_m = config.windowed.r_max_m;
-  GmmMap windowed_map(map_config), whole_map(map_config);
+  const GmmMapConfig map_config;
+  GmmMap windowed_map(map_config, config.sensor), whole_map(map_config, config.sensor);
   windowed_map.add(std::move(windowed.keyframe));
   whole_map.add(std::move(whole.keyframe));
 
-  const float half = config.half_extent_m > 0.0f ? config.half_extent_m : static_cast<float>(config.windowed.r_max_m);
+  const float half = config.half_extent_m > 0.0f ? config.half_extent_m : config.sensor.r_max();
   const Eigen::Vector3f o = frame.T_W_S.translation().cast<float>();
   Box box{o - Eigen::Vector3f::Constant(half), o + Eigen::Vector3f::Constant(half)};
   ReconstructionOptions options;
@@ -59,12 +59,12 @@ AucStudyResult auc_study(rt::Runtime& runtime, const Frame& frame, const AucStud
     ReferenceGridConfig ref_config;
     ref_config.box = box;
     ref_config.resolution_m = res;
-    ref_config.r_max_m = static_cast<float>(config.windowed.r_max_m);
+    ref_config.sensor = config.sensor;
     const LocalGrid reference = reference_grid(runtime, std::span<const Frame>(&frame, 1), ref_config);
-    LocalGridConfig grid_config = ref_config.model;
+    LocalGridConfig grid_config;
     grid_config.resolution_m = res;
-    LocalGrid a = LocalGrid::covering(box, grid_config);
-    LocalGrid b = LocalGrid::covering(box, grid_config);
+    LocalGrid a = LocalGrid::covering(box, grid_config, config.sensor);
+    LocalGrid b = LocalGrid::covering(box, grid_config, config.sensor);
     reconstruct_region(runtime, windowed_map, a, options);
     reconstruct_region(runtime, whole_map, b, options);
     const OccupancyAuc auc_a = occupancy_auc(reference.view(), a.view());

@@ -10,12 +10,14 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/mapping/mapping_config.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::explore {
 
 struct AucStudyConfig {
+  SensorModel sensor;                       ///< r_max 5 m and the inverse sensor model (Sec. VI)
   mapping::MappingConfig windowed;          ///< W = 10, M = 10 (the paper's)
   std::vector<float> resolutions_m{0.1f, 0.2f, 0.4f};  ///< Fig. 6
   std::uint64_t seed = 1;                   ///< resampling seed

@@ -7,25 +7,58 @@
 #include <stdexcept>
 #include <thread>
 #include <atomic>
+#include <cstdlib>
+#include <vector>
 #include <mutex>
 #include <optional>
 
 #include <tbb/task_group.h>
 
-#include "pipeline/map/reconstruction.h"
-#include "pipeline/map/scan_rays.h"
-#include "pipeline/mapping/fit_scan.h"
 #include "runtime/timer.h"
 
 namespace gmmx::explore {
 
-MapMode parse_mode(const std::string& text) {
-  if (text == "mcg" || text == "MCG") return MapMode::Mcg;
-  if (text == "og" || text == "OG") return MapMode::Og;
-  throw std::invalid_argument("unknown mapping mode '" + text + "' (expected mcg or og)");
+AfterComplete parse_after_complete(const std::string& text) {
+  if (text == "stop") return AfterComplete::Stop;
+  if (text == "return") return AfterComplete::Return;
+  if (text == "continue") return AfterComplete::Continue;
+  throw std::invalid_argument("unknown --after-complete '" + text + "' (expected stop, return or continue)");
 }
 
-std::string to_string(MapMode m) { return m == MapMode::Mcg ? "mcg" : "og"; }
+std::string to_string(AfterComplete a) {
+  switch (a) {
+    case AfterComplete::Stop: return "stop";
+    case AfterComplete::Return: return "return";
+    case AfterComplete::Continue: return "continue";
+  }
+  return "stop";
+}
+
+Box parse_bounds(const std::string& text) {
+  std::vector<double> v;
+  std::size_t pos = 0;
+  while (pos <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', pos), text.size());
+    const std::string field = text.substr(pos, comma - pos);
+    char* end = nullptr;
+    const double x = std::strtod(field.c_str(), &end);
+    if (field.empty() || end != field.c_str() + field.size())
+      throw std::invalid_argument("--bounds: '" + field + "' is not a number (expected xmin,ymin,zmin,xmax,ymax,zmax)");
+    if (!std::isfinite(x) || std::abs(x) > 1e7)
+      throw std::invalid_argument("--bounds: '" + field + "' is not a finite coordinate within 1e7 m");
+    v.push_back(x);
+    pos = comma + 1;
+  }
+  if (v.size() != 6) throw std::invalid_argument("--bounds: expected 6 numbers xmin,ymin,zmin,xmax,ymax,zmax, got " + std::to_string(v.size()));
+  Box b;
+  b.min = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
+  b.max = Eigen::Vector3d(v[3], v[4], v[5]).cast<float>();
+  for (int a = 0; a < 3; ++a)
+    if (!(b.max[a] > b.min[a]))
+      throw std::invalid_argument("--bounds: max must exceed min on every axis (axis " + std::string(1, "xyz"[a]) +
+                                  ": " + std::to_string(b.min[a]) + " .. " + std::to_string(b.max[a]) + ")");
+  return b;
+}
 
 void ExplorerConfig::validate() const {
   auto positive = [](double v, const char* name) {
@@ -34,18 +67,17 @@ void ExplorerConfig::validate() const {
   };
   positive(duration_s, "duration_s");
   positive(metrics_period_s, "metrics_period_s");
-  positive(resample_ratio, "resample_ratio");
+  positive(home_radius_m, "home_radius_m");
   if (!(std::isfinite(vehicle_radius_m) && vehicle_radius_m >= 0.0))
     throw std::invalid_argument("ExplorerConfig.vehicle_radius_m must be >= 0 and finite");
   if (!(std::isfinite(start_free_radius_m) && start_free_radius_m >= 0.0))
     throw std::invalid_argument("ExplorerConfig.start_free_radius_m must be >= 0 and finite");
   if (stop_after_stuck_rounds < 0) throw std::invalid_argument("ExplorerConfig.stop_after_stuck_rounds must be >= 0");
-  if (!(std::isfinite(mapping.r_max_m) && mapping.r_max_m > 0.0))
-    throw std::invalid_argument("ExplorerConfig.mapping.r_max_m must be positive");
+  if (bounds && (!bounds->min.allFinite() || !bounds->max.allFinite() || bounds->empty()))
+    throw std::invalid_argument("ExplorerConfig.bounds must be finite and non-empty");
+  if (after_complete == AfterComplete::Return && onboard.planner.global_frontiers.mode == planner::GlobalFrontierMode::Off)
+    throw std::invalid_argument("--after-complete return needs the global frontier memory (--global-frontiers off given)");
   lidar.validate();
-  map.validate();
-  grid.validate();
-  planner.validate();
 }
 
 namespace {
@@ -62,58 +94,24 @@ Pose pose_of(const planner::State& st) {
   return T;
 }
 
-EntropyGridConfig entropy_config(const sim::World& world, const ExplorerConfig& c) {
-  EntropyGridConfig e;
-  e.bounds = world.bounds;
-  e.resolution_m = c.grid.resolution_m;
-  e.r_max_m = static_cast<float>(c.mapping.r_max_m);
-  e.p_hit = c.grid.p_hit;
-  e.p_miss = c.grid.p_miss;
-  e.p_clamp_min = c.grid.p_clamp_min;
-  e.p_clamp_max = c.grid.p_clamp_max;
-  return e;
-}
-
-OgMapConfig og_config(const ExplorerConfig& c) {
-  OgMapConfig o;
-  o.resolution_m = c.grid.resolution_m;
-  o.r_max_m = static_cast<float>(c.mapping.r_max_m);
-  o.p_hit = c.grid.p_hit;
-  o.p_miss = c.grid.p_miss;
-  o.p_clamp_min = c.grid.p_clamp_min;
-  o.p_clamp_max = c.grid.p_clamp_max;
-  return o;
-}
-
-/// The configuration with the values that must agree made to agree: r_max and the seeds come from
-/// mapping.r_max_m and seed.
-ExplorerConfig normalised(ExplorerConfig c) {
+/// The configuration the run uses: the harness's seed and bounds given to the onboard module and
+/// the LiDAR.
+ExplorerConfig normalised(ExplorerConfig c, const sim::World& world) {
   c.validate();
-  c.map.r_max_m = c.mapping.r_max_m;
-  c.planner.csqmi.r_max_m = static_cast<float>(c.mapping.r_max_m);
+  if (!c.bounds) c.bounds = world.bounds;
+  c.onboard.bounds = *c.bounds;
+  c.onboard.seed = c.seed;
   c.lidar.seed = c.seed;
-  c.mapping.em.seed = c.seed;
+  c.onboard.validate();
   return c;
 }
 
-/// OG mode's recenter: the novel boxes are filled from the global sparse map (what the robot keeps
-/// onboard in the baseline), cell by cell on the shared world lattice.
-void fill_from_sparse(LocalGrid& local, const SparseLogOddsGrid& global, const std::vector<NovelBox>& novel) {
-  const GridSpec& spec = local.spec();
-  auto log_odds = local.log_odds();
-  auto observed = local.observed();
-  for (const auto& nb : novel) {
-    for (int z = nb.cells.lo.z(); z < nb.cells.hi.z(); ++z)
-      for (int y = nb.cells.lo.y(); y < nb.cells.hi.y(); ++y)
-        for (int x = nb.cells.lo.x(); x < nb.cells.hi.x(); ++x) {
-          const Eigen::Vector3i key = local.origin_key() + Eigen::Vector3i(x, y, z);
-          if (const auto l = global.log_odds(key)) {
-            const std::size_t i = spec.linear(x, y, z);
-            log_odds[i] = *l;
-            observed[i] = 1;
-          }
-        }
-  }
+EntropyGridConfig entropy_config(const ExplorerConfig& c) {
+  EntropyGridConfig e;
+  e.bounds = *c.bounds;
+  e.resolution_m = c.onboard.grid.resolution_m;
+  e.sensor = c.onboard.sensor;
+  return e;
 }
 
 }  // namespace
@@ -122,32 +120,30 @@ struct Explorer::State {
   State(rt::Runtime& rt, const sim::World& w, const sim::StartPose& start, ExplorerConfig c)
       : runtime(rt),
         world(w),
-        cfg(normalised(std::move(c))),
+        cfg(normalised(std::move(c), w)),
         caster(w.mesh),
         lidar(cfg.lidar),
-        entropy(entropy_config(w, cfg)),
-        local(cfg.grid, start.position_m),
-        map(cfg.map),
-        og(og_config(cfg)),
-        planner(rt, cfg.planner) {
-    if (!world.bounds.contains(start.position_m.cast<float>()))
-      throw std::invalid_argument("start pose '" + start.name + "' lies outside the exploration bounds of " + world.name);
+        entropy(entropy_config(cfg)),
+        robot(rt, cfg.onboard, start.position_m) {
+    if (!cfg.bounds->contains(start.position_m.cast<float>()))
+      throw std::invalid_argument("start pose '" + start.name + "' lies outside the exploration bounds");
     const float clearance = caster.closest_distance(start.position_m.cast<float>(), kClearanceQueryRadiusM);
-    if (static_cast<double>(clearance) < cfg.planner.collision_radius_m)
+    if (static_cast<double>(clearance) < cfg.onboard.planner.collision_radius_m)
       throw std::invalid_argument("start pose '" + start.name + "' has only " + std::to_string(clearance) +
                                   " m clearance to the world (the planner needs " +
-                                  std::to_string(cfg.planner.collision_radius_m) + " m)");
-    mark_free_ball(start.position_m, std::min(cfg.start_free_radius_m, static_cast<double>(clearance)));
+                                  std::to_string(cfg.onboard.planner.collision_radius_m) + " m)");
+    robot.declare_free(start.position_m, std::min(cfg.start_free_radius_m, static_cast<double>(clearance)));
+    home = start.position_m;
     trajectory = planner::MotionPrimitive::stopping(planner::State::hover(start.position_m, start.yaw_rad),
-                                                    cfg.planner.primitives.stop_duration_s);
-    summary.mode = to_string(cfg.mode);
+                                                    cfg.onboard.planner.primitives.stop_duration_s);
+    summary.mode = to_string(cfg.onboard.mode);
     summary.world = world.name;
     summary.seed = cfg.seed;
     summary.entropy_start_nats = entropy.entropy_nats();
     summary.min_clearance_m = kClearanceQueryRadiusM;
     summary.backend = runtime.describe();
     last_position = start.position_m;
-    method = to_string(cfg.mode);
+    method = to_string(cfg.onboard.mode);
   }
 
   rt::Runtime& runtime;
@@ -156,17 +152,14 @@ struct Explorer::State {
   sim::RayCaster caster;
   sim::Lidar lidar;
   EntropyGrid entropy;
-  LocalGrid local;
-  GmmMap map;
-  OgMap og;
+  onboard::Onboard robot;
   Ledger ledger;
-  planner::Planner planner;
   std::string method;
+  Eigen::Vector3d home = Eigen::Vector3d::Zero();
 
   planner::MotionPrimitive trajectory;
   double trajectory_t0 = 0.0;
   std::uint64_t tick = 0;
-  std::uint64_t next_keyframe_id = 0;
   double next_plan_t = 0.0;
   double next_metrics_t = 0.0;
   double t = 0.0;
@@ -182,88 +175,9 @@ struct Explorer::State {
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
-  /// Marks the local-grid cells whose centres lie within radius of p as free (one miss update).
-  void mark_free_ball(const Eigen::Vector3d& p, double radius_m) {
-    const GridSpec& spec = local.spec();
-    const Eigen::Vector3f c = p.cast<float>();
-    const auto r = static_cast<float>(radius_m);
-    const Eigen::Vector3i lo = spec.cell_of(c - Eigen::Vector3f::Constant(r)).cwiseMax(0);
-    const Eigen::Vector3i hi = spec.cell_of(c + Eigen::Vector3f::Constant(r)).cwiseMin(spec.dims - Eigen::Vector3i::Ones());
-    auto log_odds = local.log_odds();
-    auto observed = local.observed();
-    for (int z = lo.z(); z <= hi.z(); ++z)
-      for (int y = lo.y(); y <= hi.y(); ++y)
-        for (int x = lo.x(); x <= hi.x(); ++x) {
-          if ((spec.center_of(x, y, z) - c).norm() > r) continue;
-          const std::size_t i = spec.linear(x, y, z);
-          log_odds[i] = local.log_odds_params().miss;
-          observed[i] = 1;
-        }
-  }
-
-  void map_mcg(const Frame& frame, const ScanRays& rays) {
-    rt::Profiler* prof = &runtime.profiler();
-    std::vector<NovelBox> novel;
-    {
-      rt::ScopedTimer timer(prof, "map.recenter");
-      novel = local.recenter(frame.T_W_S);
-    }
-    if (!novel.empty() && !map.empty()) {
-      rt::ScopedTimer timer(prof, "map.reconstruct");
-      reconstruct_novel_boxes(runtime, map, local, novel, reconstruction_options());
-    }
-    const bool keyframe = map.is_new_keyframe(frame.T_W_S);
-    if (keyframe || cfg.non_keyframes == NonKeyframeInsert::Fit) {
-      mapping::FitResult fit;
-      {
-        rt::ScopedTimer timer(prof, "map.fit");
-        fit = mapping::fit_scan(runtime, frame, cfg.mapping);
-      }
-      Keyframe kf = fit.keyframe(frame, next_keyframe_id);
-      {
-        rt::ScopedTimer timer(prof, "map.insert");
-        insert_keyframe(runtime, kf, local, reconstruction_options());
-      }
-      if (keyframe) {
-        rt::ScopedTimer timer(prof, "link.encode");
-        const auto message = encode_keyframe(kf);
-        ledger.record(method, message, frame.t);
-        map.add(std::move(kf));
-        ++next_keyframe_id;
-      }
-    } else if (cfg.non_keyframes == NonKeyframeInsert::Raw) {
-      rt::ScopedTimer timer(prof, "map.insert");
-      local.insert(runtime, rays.batch());
-    }
-  }
-
-  void map_og(const Frame& frame, const ScanRays& rays) {
-    rt::Profiler* prof = &runtime.profiler();
-    {
-      rt::ScopedTimer timer(prof, "map.recenter");
-      const auto novel = local.recenter(frame.T_W_S);
-      fill_from_sparse(local, og.global(), novel);
-    }
-    Changeset changes;
-    {
-      rt::ScopedTimer timer(prof, "map.insert");
-      changes = og.insert_rays(runtime, rays.batch(), &local);
-    }
-    rt::ScopedTimer timer(prof, "link.encode");
-    OgChangeset message;
-    message.sequence = frame.sequence;
-    message.t = frame.t;
-    message.resolution_m = og.config().resolution_m;
-    message.voxels.reserve(changes.size());
-    for (const auto& c : changes) message.voxels.push_back({c.center.x(), c.center.y(), c.center.z(), c.log_odds});
-    ledger.record(method, encode_changeset(message), frame.t);
-  }
-
-  ReconstructionOptions reconstruction_options() const {
-    ReconstructionOptions o;
-    o.seed = cfg.seed;
-    o.sample_ratio = cfg.resample_ratio;
-    return o;
+  /// The robot's transmissions since the last tick go on the link (the ledger counts them).
+  void send_outbox() {
+    for (const auto& m : robot.take_outbox()) ledger.record(method, m.bytes, m.t);
   }
 
   void record_metrics() {
@@ -273,8 +187,8 @@ struct Explorer::State {
     m.explored_m3 = entropy.explored_volume_m3();
     m.bytes_sent = ledger.total_bytes(method);
     m.bytes_raw = ledger.total_bytes("raw");
-    m.keyframes = map.size();
-    m.components = map.component_count();
+    m.keyframes = robot.gmm_map().size();
+    m.components = robot.gmm_map().component_count();
     m.frontier_cells = last_plan.frontier_cells;
     m.global_frontier_cells = last_plan.global_frontier_cells;
     m.frontiers_given_up = last_plan.frontiers_given_up;
@@ -325,16 +239,31 @@ struct Explorer::State {
     } else {
       stuck_rounds = 0;
     }
+    after_plan(current);
+  }
+
+  /// The mission rules after a planning round: completion, and what follows it.
+  void after_plan(const planner::State& current) {
+    if (robot.exploration_complete() && summary.complete_t_s < 0.0) {
+      summary.complete_t_s = t;
+      if (cfg.after_complete == AfterComplete::Stop) done = true;
+      if (cfg.after_complete == AfterComplete::Return) robot.return_home(true);
+    }
+    if (robot.returning_home() && (current.position - home).norm() <= cfg.home_radius_m &&
+        current.velocity.norm() < kRestSpeedMps) {
+      summary.returned_home = true;
+      done = true;
+    }
   }
 
   void plan() {
     rt::ScopedTimer timer(&runtime.profiler(), "plan");
     const planner::State st = trajectory.at(t - trajectory_t0);
-    adopt(planner.plan(local.view(), world.bounds, st), t, st);
+    adopt(robot.plan(st), t, st);
   }
 
-  /// Moves the vehicle to time t, scans, updates the metrics grid, the map and the local grid, and
-  /// writes the trajectory and (when due) metrics rows.
+  /// Moves the vehicle to time t, scans, updates the metrics grid and (through the onboard module)
+  /// the map and the local grid, and writes the trajectory and (when due) metrics rows.
   void sense_and_map() {
     const planner::State st = trajectory.at(t - trajectory_t0);
     const Pose T_W_S = pose_of(st);
@@ -357,25 +286,18 @@ struct Explorer::State {
       rt::ScopedTimer timer(&runtime.profiler(), "sim.lidar");
       frame = lidar.scan(caster, T_W_S, t, tick, &runtime.threads());
     }
-    ScanRays rays;
-    {
-      rt::ScopedTimer timer(&runtime.profiler(), "map.split");
-      rays = scan_rays(frame, static_cast<float>(cfg.mapping.r_max_m));
-    }
+    const onboard::PreparedScan scan = robot.prepare(frame);
     ledger.record("raw", MessageKind::RawScan, link::raw_scan_message_bytes(static_cast<std::size_t>(frame.points.cols())), t);
-    // The evaluation's metrics grid and the map share nothing but the rays: the metrics update runs
-    // as a task beside the mapping (each is deterministic on its own, so step mode stays so).
+    // The evaluation's metrics grid and the onboard module share nothing but the scan's rays: the
+    // metrics update runs as a task beside the mapping (each is deterministic on its own, so step
+    // mode stays so).
     runtime.threads().run_beside(
         [&] {
           rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
-          entropy.insert_rays(runtime, rays.batch());
+          entropy.insert_rays(runtime, scan.rays.batch());
         },
-        [&] {
-          if (cfg.mode == MapMode::Mcg)
-            map_mcg(frame, rays);
-          else
-            map_og(frame, rays);
-        });
+        [&] { robot.insert(scan); });
+    send_outbox();
     ++summary.frames;
 
     if (recorder)
@@ -405,7 +327,7 @@ struct Explorer::State {
     sense_and_map();
     if (t + 1e-9 >= next_plan_t) {
       plan();
-      next_plan_t += cfg.planner.primitives.replan_period_s;
+      next_plan_t += cfg.onboard.planner.primitives.replan_period_s;
       check_stuck();
     }
     ++tick;
@@ -419,7 +341,8 @@ struct Explorer::State {
     s.bytes_raw = ledger.total_bytes("raw");
     s.entropy_end_nats = entropy.entropy_nats();
     s.explored_m3 = entropy.explored_volume_m3();
-    s.keyframes = map.size();
+    s.keyframes = robot.gmm_map().size();
+    s.after_complete = to_string(cfg.after_complete);
     s.wall_s = wall_s;
     s.stage_profile = nlohmann::json::array();
     for (const auto& st : runtime.profiler().stats())
@@ -480,7 +403,7 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
   // A plan requested at t_req starts from the predicted state half a planning round later, so the
   // switch to it is seamless if it is ready by then; later plans are discarded (the vehicle keeps
   // the current primitive, whose stopping primitive was checked) and a new one is requested.
-  const double lookahead_s = 0.5 * s.cfg.planner.primitives.replan_period_s;
+  const double lookahead_s = 0.5 * s.cfg.onboard.planner.primitives.replan_period_s;
   const bool concurrent = s.runtime.threads().threads() > 1;
 
   struct PendingPlan {
@@ -532,16 +455,16 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
       s.sense_and_map();
 
       if (s.t + 1e-9 >= s.next_plan_t && !planning.load()) {
-        s.next_plan_t = s.t + s.cfg.planner.primitives.replan_period_s;
+        s.next_plan_t = s.t + s.cfg.onboard.planner.primitives.replan_period_s;
         const double start_t = s.t + lookahead_s;
         const planner::State start = s.trajectory.at(start_t - s.trajectory_t0);
-        auto snapshot = std::make_shared<GridSnapshot>(s.local);
+        auto snapshot = std::make_shared<GridSnapshot>(s.robot.local_grid());
         planning.store(true);
         auto job = [&, snapshot, start, start_t] {
           rt::ScopedTimer timer(&s.runtime.profiler(), "plan");
           PendingPlan p;
           p.start_t = start_t;
-          p.result = s.planner.plan(snapshot->view, s.world.bounds, start);
+          p.result = s.robot.plan(snapshot->view, start);
           p.ready = true;
           {
             std::lock_guard lock(pending_mutex);
@@ -566,12 +489,14 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
 }
 
 double Explorer::time_s() const { return s_->t; }
-const GmmMap& Explorer::gmm_map() const { return s_->map; }
-const OgMap& Explorer::og_map() const { return s_->og; }
-const LocalGrid& Explorer::local_grid() const { return s_->local; }
+const onboard::Onboard& Explorer::onboard() const { return s_->robot; }
+const GmmMap& Explorer::gmm_map() const { return s_->robot.gmm_map(); }
+const OgMap& Explorer::og_map() const { return s_->robot.og_map(); }
+const LocalGrid& Explorer::local_grid() const { return s_->robot.local_grid(); }
 const EntropyGrid& Explorer::entropy_grid() const { return s_->entropy; }
 const Ledger& Explorer::ledger() const { return s_->ledger; }
 const ExplorerConfig& Explorer::config() const { return s_->cfg; }
+const Box& Explorer::bounds() const { return *s_->cfg.bounds; }
 RunSummary Explorer::summary() const { return s_->finish(0.0); }
 
 }  // namespace gmmx::explore

@@ -1,9 +1,9 @@
 #pragma once
-// The closed exploration loop of ../shared/DESIGN.md ("Data flow of one sensor tick"), in MCG mode
-// (the paper's Monte Carlo GMM mapping: GMM keyframes are the stored and transmitted map, the local
-// grid is rebuilt from them) and OG mode (the occupancy-grid baseline of Section VI: raw rays into a
-// global sparse grid whose per-scan changesets are transmitted). Both modes share the simulator, the
-// local grid, the planner and the metrics; only the map representation differs.
+// The simulation harness around the onboard module (../shared/DESIGN.md, "Data flow of one sensor
+// tick"): a world mesh, the simulated LiDAR, the vehicle following the chosen primitives, the
+// clearance check, the evaluation's entropy grid, the link ledger and the recorder. The robot's
+// software itself (pipeline/onboard/onboard.h: mapping in MCG or OG mode, local grid, planner,
+// outbox) is driven only through its interface: frames in, plans and messages out.
 //
 // Step mode (run()): simulated time advances one sensor period per tick and each stage runs to
 // completion before the next, so the same seed gives the same trajectory whatever the thread count.
@@ -17,12 +17,8 @@
 
 #include "pipeline/explore/run_recorder.h"
 #include "pipeline/map/entropy_grid.h"
-#include "pipeline/map/gmm_map.h"
 #include "pipeline/map/link.h"
-#include "pipeline/map/local_grid.h"
-#include "pipeline/map/og_map.h"
-#include "pipeline/mapping/mapping_config.h"
-#include "pipeline/planner/planner.h"
+#include "pipeline/onboard/onboard.h"
 #include "pipeline/sim/lidar.h"
 #include "pipeline/sim/ray_caster.h"
 #include "pipeline/sim/world.h"
@@ -30,31 +26,30 @@
 
 namespace gmmx::explore {
 
-enum class MapMode { Mcg, Og };
-MapMode parse_mode(const std::string& text);  ///< "mcg" or "og"; throws std::invalid_argument
-std::string to_string(MapMode m);
+using onboard::MapMode;
+using onboard::NonKeyframeInsert;
+using onboard::parse_mode;
+using onboard::to_string;
 
-/// How MCG mode puts a scan that is not a keyframe into the local grid. The paper stores no GMM
-/// for such a scan (Sec. IV-B, last paragraph) and leaves its local-grid update open.
-enum class NonKeyframeInsert {
-  Raw,   ///< its raw rays (default: the scan is onboard anyway; costs one ray trace, no EM)
-  Fit,   ///< fit its GMMs (not stored) and insert samples of them, as keyframes are inserted
-  Skip,  ///< not inserted: the local grid only ever sees GMM samples
+/// What a run does once the onboard module reports the exploration complete.
+enum class AfterComplete {
+  Stop,      ///< end the run (default: the mission is done)
+  Return,    ///< fly back to the start through known space, then end
+  Continue,  ///< keep exploring until duration_s (for campaigns of fixed length)
 };
+AfterComplete parse_after_complete(const std::string& text);  ///< stop|return|continue
+std::string to_string(AfterComplete a);
 
 struct ExplorerConfig {
-  MapMode mode = MapMode::Mcg;
+  /// The robot's software: mapping mode, sensor model, mapping, map, local grid, planner (its
+  /// bounds and seed are set by the harness: from `bounds` and `seed` below).
+  onboard::OnboardConfig onboard;
   double duration_s = 300.0;          ///< simulated seconds
-  std::uint64_t seed = 1;             ///< LiDAR noise and GMM sampling/initialisation
+  std::uint64_t seed = 1;             ///< LiDAR noise and the onboard module's seed (GMM sampling/initialisation)
   sim::LidarConfig lidar;             ///< VLP-16-like, 10 Hz (Sec. VI)
-  mapping::MappingConfig mapping;     ///< r_max 5 m, W = 10, M = 10 (Sec. VI)
-  GmmMapConfig map;                   ///< keyframe box hx = hy = 2 m, hz = 1 m; submap radius 2 r_max
-  LocalGridConfig grid;               ///< 20 x 20 x 12 m at 0.2 m (Sec. VI)
-  planner::PlannerConfig planner;     ///< Table I primitives, CSQMI + alpha V
-  NonKeyframeInsert non_keyframes = NonKeyframeInsert::Raw;
-  /// Samples drawn per component when the local grid is rebuilt from GMMs, relative to its support
-  /// (1: as many samples as the scan had points, as the paper's reconstruction N = N_o + N_f).
-  double resample_ratio = 1.0;
+  /// Exploration bounds (a geofence: frontiers inside, paths inside when the planner keeps to
+  /// them), coverage and entropy are measured over them. nullopt: the world's bounds.
+  std::optional<Box> bounds;
   double metrics_period_s = 1.0;      ///< metrics.csv rows (>= 1 Hz)
   /// The vehicle is in collision when the mesh is closer than this to its centre: a ~0.5 m wide
   /// quadrotor's half span. The planner keeps planner.collision_radius_m (larger) from occupied
@@ -70,10 +65,17 @@ struct ExplorerConfig {
   /// Stop early once the planner has found no feasible action this many rounds in a row with the
   /// vehicle at rest (exploration is over or the vehicle is boxed in). 0: never.
   int stop_after_stuck_rounds = 30;
+  AfterComplete after_complete = AfterComplete::Stop;
+  /// Return: the run ends once the vehicle is within this distance of the start, at rest.
+  double home_radius_m = 1.0;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;
 };
+
+/// Parses "xmin,ymin,zmin,xmax,ymax,zmax" (metres); throws std::invalid_argument when a value is
+/// missing or not finite, or the box is inverted or empty.
+Box parse_bounds(const std::string& text);
 
 /// Progress of a run, reported once per metrics row.
 struct Progress {
@@ -109,10 +111,13 @@ class Explorer {
   bool step();
 
   double time_s() const;
+  const onboard::Onboard& onboard() const;
   const GmmMap& gmm_map() const;
   const OgMap& og_map() const;
   const LocalGrid& local_grid() const;
   const EntropyGrid& entropy_grid() const;
+  /// The exploration bounds in use (config.bounds or the world's).
+  const Box& bounds() const;
   const Ledger& ledger() const;
   const ExplorerConfig& config() const;
   RunSummary summary() const;

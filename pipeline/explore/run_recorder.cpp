@@ -27,6 +27,9 @@ nlohmann::json to_json(const RunSummary& s) {
                         {"frames", s.frames},
                         {"frames_dropped", s.frames_dropped},
                         {"stopped_early", s.stopped_early},
+                        {"complete_t_s", s.complete_t_s},
+                        {"after_complete", s.after_complete},
+                        {"returned_home", s.returned_home},
                         {"wall_s", s.wall_s},
                         {"backend", s.backend},
                         {"stage_profile", s.stage_profile}};

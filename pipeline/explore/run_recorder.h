@@ -78,7 +78,10 @@ struct RunSummary {
   std::uint64_t plans_late = 0;       ///< real-time mode: plans discarded because they finished too late
   std::uint64_t frames = 0;           ///< sensor frames mapped
   std::uint64_t frames_dropped = 0;   ///< real-time mode: frames dropped because mapping overran
-  bool stopped_early = false;         ///< the run ended before duration_s (stuck)
+  bool stopped_early = false;         ///< the run ended before duration_s because the vehicle was stuck
+  double complete_t_s = -1.0;         ///< when the onboard module reported the exploration complete; -1: never
+  std::string after_complete;         ///< what the run did then: stop, return or continue
+  bool returned_home = false;         ///< after_complete = return: the vehicle reached its start again
   double wall_s = 0.0;
   std::string backend;
   nlohmann::json stage_profile = nlohmann::json::array();  ///< [{name, calls, mean_s, p95_s, total_s}]

@@ -23,10 +23,6 @@ std::int64_t to_units(double nats) { return static_cast<std::int64_t>(std::llrou
 LocalGridConfig grid_config(const EntropyGridConfig& c) {
   LocalGridConfig g;
   g.resolution_m = c.resolution_m;
-  g.p_hit = c.p_hit;
-  g.p_miss = c.p_miss;
-  g.p_clamp_min = c.p_clamp_min;
-  g.p_clamp_max = c.p_clamp_max;
   return g;
 }
 
@@ -41,8 +37,7 @@ double EntropyGrid::cell_entropy_nats(float log_odds) {
 }
 
 EntropyGrid::EntropyGrid(const EntropyGridConfig& config)
-    : config_(config), grid_(LocalGrid::covering(config.bounds, grid_config(config))) {
-  if (!(config.r_max_m > 0.0f) || !std::isfinite(config.r_max_m)) throw std::invalid_argument("EntropyGridConfig: r_max_m must be > 0");
+    : config_(config), grid_(LocalGrid::covering(config.bounds, grid_config(config), config.sensor)) {
   entropy_units_ = static_cast<std::int64_t>(grid_.spec().cell_count()) * to_units(std::log(2.0));
   entropy_nats_ = static_cast<double>(entropy_units_) / kUnitsPerNat;
 }
@@ -66,13 +61,13 @@ double EntropyGrid::recompute_entropy_nats() const {
 }
 
 void EntropyGrid::insert_scan(rt::Runtime& runtime, const Frame& frame) {
-  const ScanRays rays = scan_rays(frame, config_.r_max_m);
+  const ScanRays rays = scan_rays(frame, config_.sensor.r_max());
   insert_rays(runtime, rays.batch());
 }
 
 void EntropyGrid::insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays) {
   rt::RaytraceOptions opt;
-  opt.max_range_m = config_.r_max_m;
+  opt.max_range_m = config_.sensor.r_max();
   rt::raytrace_mark(runtime, rays, grid_.ray_grid(), opt, marks_);
   // Pass 2 here rather than in the kernel: each update also swaps the cell's entropy term.
   const rt::LogOddsParams& p = grid_.log_odds_params();

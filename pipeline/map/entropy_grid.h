@@ -11,6 +11,7 @@
 
 #include "pipeline/map/grid_view.h"
 #include "pipeline/map/local_grid.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 #include "runtime/raytrace.h"
 
@@ -23,11 +24,7 @@ class Runtime;
 struct EntropyGridConfig {
   Box bounds;                 ///< exploration bounds, world metres (snapped outwards to the lattice)
   float resolution_m = 0.2f;  ///< as the local grid (Sec. VI)
-  float r_max_m = 5.0f;       ///< mapping range used to split raw scans (Sec. VI)
-  double p_hit = 0.7;         ///< OctoMap defaults, as LocalGridConfig
-  double p_miss = 0.4;
-  double p_clamp_min = 0.1192;
-  double p_clamp_max = 0.971;
+  SensorModel sensor;         ///< the split of raw scans at r_max (Sec. VI) and the inverse sensor model
 };
 
 class EntropyGrid {

@@ -19,7 +19,6 @@ namespace gmmx {
 void GmmMapConfig::validate() const {
   if (!keyframe_half_extent_m.allFinite() || (keyframe_half_extent_m.array() < 0.0).any())
     throw std::invalid_argument("GmmMapConfig: keyframe_half_extent_m must be finite and >= 0");
-  if (!std::isfinite(r_max_m) || !(r_max_m > 0.0)) throw std::invalid_argument("GmmMapConfig: r_max_m must be > 0");
   if (!std::isfinite(query_radius_factor) || query_radius_factor < 0.0)
     throw std::invalid_argument("GmmMapConfig: query_radius_factor must be >= 0");
   if (!std::isfinite(box_margin_m) || box_margin_m < 0.0f) throw std::invalid_argument("GmmMapConfig: box_margin_m must be >= 0");
@@ -49,7 +48,11 @@ struct GmmMap::Index {
   Tree tree{3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16)};
 };
 
-GmmMap::GmmMap(const GmmMapConfig& config) : config_(config), index_(std::make_unique<Index>()) { config_.validate(); }
+GmmMap::GmmMap(const GmmMapConfig& config, const SensorModel& sensor)
+    : config_(config), sensor_(sensor), index_(std::make_unique<Index>()) {
+  config_.validate();
+  sensor_.validate();
+}
 GmmMap::~GmmMap() = default;
 GmmMap::GmmMap(GmmMap&&) noexcept = default;
 GmmMap& GmmMap::operator=(GmmMap&&) noexcept = default;
@@ -99,7 +102,7 @@ std::size_t GmmMap::add(Keyframe keyframe) {
 
 std::vector<std::uint32_t> GmmMap::radius_candidates(std::span<const Box> boxes) const {
   std::vector<std::uint32_t> out;
-  const double reach = config_.query_radius_factor * config_.r_max_m + static_cast<double>(config_.box_margin_m);
+  const double reach = config_.query_radius_factor * sensor_.r_max_m + static_cast<double>(config_.box_margin_m);
   std::vector<std::pair<std::uint32_t, float>> hits;
   for (const Box& b : boxes) {
     if (b.empty() || refs_.empty()) continue;

@@ -32,6 +32,7 @@
 #include <Eigen/Core>
 
 #include "pipeline/keyframe.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 
 namespace gmmx {
@@ -56,8 +57,6 @@ struct GmmMapConfig {
   /// Half-lengths of the keyframe box around the sensor origin, m (paper Sec. IV-B: hx = hy = 2,
   /// hz = 1).
   Eigen::Vector3d keyframe_half_extent_m{2.0, 2.0, 1.0};
-  /// Mapping range r_max, m (paper Sec. VI: 5 m).
-  double r_max_m = 5.0;
   /// Submap radius query: this many r_max beyond the box (paper: 2 r_max).
   double query_radius_factor = 2.0;
   /// Boxes are grown by this much for the ray-box test, m. The paper tests the segment to the mean
@@ -92,7 +91,9 @@ struct Submap {
 
 class GmmMap {
  public:
-  explicit GmmMap(const GmmMapConfig& config = {});
+  /// sensor.r_max_m sets the submap query's reach (query_radius_factor r_max); a map loaded from a
+  /// file takes the default model, the one gmmx maps are made with.
+  explicit GmmMap(const GmmMapConfig& config = {}, const SensorModel& sensor = {});
   ~GmmMap();
   GmmMap(GmmMap&&) noexcept;
   GmmMap& operator=(GmmMap&&) noexcept;
@@ -139,6 +140,7 @@ class GmmMap {
  private:
   struct Index;  // nanoflann, kept out of the header
   GmmMapConfig config_;
+  SensorModel sensor_;
   std::vector<Keyframe> keyframes_;
   std::vector<ComponentRef> refs_;
   std::vector<std::uint32_t> first_component_;  ///< per keyframe: its first global component index

@@ -19,27 +19,23 @@ Eigen::Vector3i LocalGridConfig::dims() const {
   return d;
 }
 
-void LocalGridConfig::validate() const {
+void LocalGridConfig::validate_lattice() const {
   if (!(resolution_m > 0.0f) || !std::isfinite(resolution_m)) {
     throw std::invalid_argument("LocalGridConfig: resolution_m must be finite and > 0, got " + std::to_string(resolution_m));
   }
+  if (!lattice_anchor_m.allFinite()) throw std::invalid_argument("LocalGridConfig: lattice_anchor_m is not finite");
+}
+
+void LocalGridConfig::validate() const {
+  validate_lattice();
   if (!size_m.allFinite() || (size_m.array() <= 0.0f).any()) {
     throw std::invalid_argument("LocalGridConfig: size_m must be finite and > 0 per axis");
   }
-  if (!lattice_anchor_m.allFinite()) throw std::invalid_argument("LocalGridConfig: lattice_anchor_m is not finite");
-  if (!(p_occupied > 0.0 && p_occupied < 1.0)) {
-    throw std::invalid_argument("LocalGridConfig: p_occupied must be in (0, 1), got " + std::to_string(p_occupied));
-  }
-  (void)rt::LogOddsParams::from_probabilities(p_hit, p_miss, p_clamp_min, p_clamp_max);
   const double cells = static_cast<double>(size_m.x() / resolution_m) * static_cast<double>(size_m.y() / resolution_m) *
                        static_cast<double>(size_m.z() / resolution_m);
   if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
     throw std::invalid_argument("LocalGridConfig: more than 2^31 - 1 cells");
   }
-}
-
-rt::LogOddsParams LocalGridConfig::log_odds_params() const {
-  return rt::LogOddsParams::from_probabilities(p_hit, p_miss, p_clamp_min, p_clamp_max);
 }
 
 namespace {
@@ -56,15 +52,17 @@ Eigen::Vector3i floor_key(const Eigen::Vector3f& p, const Eigen::Vector3f& ancho
 
 }  // namespace
 
-LocalGrid::LocalGrid(const LocalGridConfig& config, const Eigen::Vector3i& dims, const Eigen::Vector3i& origin_key)
-    : config_(config), origin_key_(origin_key) {
-  config_.validate();
+LocalGrid::LocalGrid(const LocalGridConfig& config, const SensorModel& sensor, const Eigen::Vector3i& dims,
+                     const Eigen::Vector3i& origin_key)
+    : config_(config), sensor_(sensor), origin_key_(origin_key) {
+  config_.validate_lattice();
+  sensor_.validate();
   if ((dims.array() < 1).any()) throw std::invalid_argument("LocalGrid: dims must be >= 1");
   if (static_cast<double>(dims.x()) * dims.y() * dims.z() > static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
     throw std::invalid_argument("LocalGrid: more than 2^31 - 1 cells");
   }
-  params_ = config_.log_odds_params();
-  occupied_threshold_ = static_cast<float>(std::log(config_.p_occupied / (1.0 - config_.p_occupied)));
+  params_ = sensor_.log_odds_params();
+  occupied_threshold_ = sensor_.occupied_threshold_log_odds();
   spec_.dims = dims;
   spec_.resolution_m = config_.resolution_m;
   update_spec();
@@ -72,15 +70,15 @@ LocalGrid::LocalGrid(const LocalGridConfig& config, const Eigen::Vector3i& dims,
   observed_.assign(spec_.cell_count(), 0);
 }
 
-LocalGrid::LocalGrid(const LocalGridConfig& config, const Eigen::Vector3d& center_W)
-    : LocalGrid(config, (config.validate(), config.dims()), Eigen::Vector3i::Zero()) {
+LocalGrid::LocalGrid(const LocalGridConfig& config, const SensorModel& sensor, const Eigen::Vector3d& center_W)
+    : LocalGrid(config, sensor, (config.validate(), config.dims()), Eigen::Vector3i::Zero()) {
   if (!center_W.allFinite()) throw std::invalid_argument("LocalGrid: non-finite centre");
   origin_key_ = floor_key(center_W.cast<float>(), config_.lattice_anchor_m, config_.resolution_m) - spec_.dims / 2;
   update_spec();
 }
 
-LocalGrid LocalGrid::covering(const Box& box, const LocalGridConfig& config) {
-  config.validate();
+LocalGrid LocalGrid::covering(const Box& box, const LocalGridConfig& config, const SensorModel& sensor) {
+  config.validate_lattice();
   if (!box.min.allFinite() || !box.max.allFinite() || box.empty()) {
     throw std::invalid_argument("LocalGrid::covering: box must be finite and non-empty");
   }
@@ -91,7 +89,7 @@ LocalGrid LocalGrid::covering(const Box& box, const LocalGridConfig& config) {
                                          static_cast<double>(config.resolution_m)));
     hi[a] = std::max(hi[a], lo[a] + 1);
   }
-  return LocalGrid(config, hi - lo, lo);
+  return LocalGrid(config, sensor, hi - lo, lo);
 }
 
 void LocalGrid::update_spec() {

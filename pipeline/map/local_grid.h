@@ -16,6 +16,7 @@
 #include <Eigen/Core>
 
 #include "pipeline/map/grid_view.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 #include "runtime/raytrace.h"
 
@@ -30,23 +31,17 @@ using rt::CellBox;
 struct LocalGridConfig {
   Eigen::Vector3f size_m{20.0f, 20.0f, 12.0f};  ///< extent; paper Sec. VI: 20 m x 20 m x 12 m
   float resolution_m = 0.2f;                     ///< cell edge; paper Sec. VI
-  // Inverse sensor model (the paper leaves it open): OctoMap's defaults, so the OctoMap oracle and
-  // users' expectations agree.
-  double p_hit = 0.7;           ///< occupancy probability of a hit
-  double p_miss = 0.4;          ///< occupancy probability of a pass-through
-  double p_clamp_min = 0.1192;  ///< lower clamp, keeps free cells able to become occupied again
-  double p_clamp_max = 0.971;   ///< upper clamp, keeps occupied cells able to become free again
-  double p_occupied = 0.5;      ///< occupied iff known and p > this (OctoMap's occupancy threshold)
   /// World position of a lattice point (cell boundaries at anchor + k * resolution_m); 0 aligns the
   /// grid with OctoMap keys.
   Eigen::Vector3f lattice_anchor_m = Eigen::Vector3f::Zero();
 
   /// Cells per axis: round(size_m / resolution_m), at least 1.
   Eigen::Vector3i dims() const;
-  /// Throws std::invalid_argument on non-positive/non-finite sizes or resolution, invalid
-  /// probabilities, or more than 2^31 cells.
+  /// Throws std::invalid_argument on non-positive/non-finite sizes or resolution, or more than 2^31
+  /// cells.
   void validate() const;
-  rt::LogOddsParams log_odds_params() const;
+  /// The same without size_m (for grids that cover a given box).
+  void validate_lattice() const;
 };
 
 /// One box of b_{t+1} \ b_t after a recenter.
@@ -58,14 +53,17 @@ struct NovelBox {
 
 class LocalGrid {
  public:
-  /// A grid whose centre cell contains center_W (every cell unknown).
-  explicit LocalGrid(const LocalGridConfig& config = {}, const Eigen::Vector3d& center_W = Eigen::Vector3d::Zero());
+  /// A grid whose centre cell contains center_W (every cell unknown), updated with the inverse
+  /// sensor model of `sensor`.
+  explicit LocalGrid(const LocalGridConfig& config = {}, const SensorModel& sensor = {},
+                     const Eigen::Vector3d& center_W = Eigen::Vector3d::Zero());
 
   /// A grid covering box (min corner snapped down, max corner up, to the lattice); config.size_m is
   /// ignored. For fixed-region grids (reference grids, evaluation). Throws on an empty/non-finite box.
-  static LocalGrid covering(const Box& box, const LocalGridConfig& config = {});
+  static LocalGrid covering(const Box& box, const LocalGridConfig& config = {}, const SensorModel& sensor = {});
 
   const LocalGridConfig& config() const { return config_; }
+  const SensorModel& sensor() const { return sensor_; }
   const GridSpec& spec() const { return spec_; }
   /// Lattice key of local cell (0, 0, 0).
   const Eigen::Vector3i& origin_key() const { return origin_key_; }
@@ -109,10 +107,12 @@ class LocalGrid {
   void clear(const CellBox& cells);
 
  private:
-  LocalGrid(const LocalGridConfig& config, const Eigen::Vector3i& dims, const Eigen::Vector3i& origin_key);
+  LocalGrid(const LocalGridConfig& config, const SensorModel& sensor, const Eigen::Vector3i& dims,
+            const Eigen::Vector3i& origin_key);
   void update_spec();
 
   LocalGridConfig config_;
+  SensorModel sensor_;
   rt::LogOddsParams params_;
   float occupied_threshold_ = 0.0f;
   GridSpec spec_;

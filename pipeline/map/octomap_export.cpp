@@ -8,7 +8,7 @@
 
 namespace gmmx {
 
-std::size_t write_octomap(const std::string& path, const GridView& grid, const OctomapExportModel& model) {
+std::size_t write_octomap(const std::string& path, const GridView& grid, const SensorModel& model) {
   const std::string ext = std::filesystem::path(path).extension().string();
   if (ext != ".ot" && ext != ".bt") throw std::invalid_argument("write_octomap: unknown extension \"" + ext + "\" (use .ot or .bt)");
   octomap::OcTree tree(static_cast<double>(grid.spec.resolution_m));

@@ -118,15 +118,11 @@ rt::RayGrid ray_window(const rt::RayBatch& batch, float resolution_m, float max_
   return g;
 }
 
-OgMap::OgMap(const OgMapConfig& config)
-    : config_(config),
-      global_(config.resolution_m,
-              rt::LogOddsParams::from_probabilities(config.p_hit, config.p_miss, config.p_clamp_min, config.p_clamp_max)) {
-  if (!(config.r_max_m > 0.0f) || !std::isfinite(config.r_max_m)) throw std::invalid_argument("OgMapConfig: r_max_m must be > 0");
-}
+OgMap::OgMap(const OgMapConfig& config, const SensorModel& sensor)
+    : config_(config), sensor_(sensor), global_(config.resolution_m, (sensor.validate(), sensor.log_odds_params())) {}
 
 Changeset OgMap::insert_scan(rt::Runtime& runtime, const Frame& frame, LocalGrid* local) {
-  const ScanRays rays = scan_rays(frame, config_.r_max_m);
+  const ScanRays rays = scan_rays(frame, sensor_.r_max());
   return insert_rays(runtime, rays.batch(), local);
 }
 
@@ -140,10 +136,10 @@ Changeset OgMap::insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays, Loc
   }
   const float res = config_.resolution_m;
   auto process = [&](const rt::RayBatch& batch) {
-    const rt::RayGrid window = ray_window(batch, res, config_.r_max_m);
+    const rt::RayGrid window = ray_window(batch, res, sensor_.r_max());
     if (window.cell_count() > kMaxWindowCells) return false;
     rt::RaytraceOptions opt;
-    opt.max_range_m = config_.r_max_m;
+    opt.max_range_m = sensor_.r_max();
     rt::raytrace_mark(runtime, batch, window, opt, marks_);
     const Eigen::Vector3i key0(
         static_cast<int>(std::lround(static_cast<double>(window.origin_m.x()) / static_cast<double>(res))),
@@ -199,7 +195,7 @@ Changeset OgMap::insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays, Loc
     if (i + 1 < changes.size() && !key_less(changes[i], changes[i + 1])) continue;  // a later entry of the same key
     unique.push_back(changes[i]);
   }
-  if (local) local->insert(runtime, rays, {}, config_.r_max_m);
+  if (local) local->insert(runtime, rays, {}, sensor_.r_max());
   return unique;
 }
 

@@ -17,6 +17,7 @@
 #include "pipeline/map/grid_view.h"
 #include "pipeline/map/local_grid.h"
 #include "pipeline/map/scan_rays.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 #include "runtime/raytrace.h"
 
@@ -87,18 +88,15 @@ class SparseLogOddsGrid {
 
 struct OgMapConfig {
   float resolution_m = 0.2f;  ///< global map voxel; paper Sec. VI uses the local grid's 0.2 m
-  float r_max_m = 5.0f;       ///< mapping range (Sec. VI): returns beyond it are free up to it
-  double p_hit = 0.7;         ///< OctoMap defaults, as LocalGridConfig
-  double p_miss = 0.4;
-  double p_clamp_min = 0.1192;
-  double p_clamp_max = 0.971;
 };
 
 class OgMap {
  public:
-  explicit OgMap(const OgMapConfig& config = {});
+  /// Rays are split at sensor.r_max_m and update cells with its inverse sensor model.
+  explicit OgMap(const OgMapConfig& config = {}, const SensorModel& sensor = {});
 
   const OgMapConfig& config() const { return config_; }
+  const SensorModel& sensor() const { return sensor_; }
   const SparseLogOddsGrid& global() const { return global_; }
 
   /// Ray traces a raw scan (scan_rays(frame, r_max)) into the global sparse grid, and into local
@@ -114,6 +112,7 @@ class OgMap {
 
  private:
   OgMapConfig config_;
+  SensorModel sensor_;
   SparseLogOddsGrid global_;
   std::vector<std::uint32_t> marks_;
 };

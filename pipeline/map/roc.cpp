@@ -13,12 +13,12 @@
 namespace gmmx {
 
 LocalGrid reference_grid(rt::Runtime& runtime, std::span<const Frame> frames, const ReferenceGridConfig& config) {
-  LocalGridConfig m = config.model;
+  LocalGridConfig m;
   m.resolution_m = config.resolution_m;
-  LocalGrid grid = LocalGrid::covering(config.box, m);
+  LocalGrid grid = LocalGrid::covering(config.box, m, config.sensor);
   for (const Frame& f : frames) {
-    const ScanRays rays = scan_rays(f, config.r_max_m);
-    grid.insert(runtime, rays.batch(), {}, config.r_max_m);  // inverse sensor model, one batch per scan
+    const ScanRays rays = scan_rays(f, config.sensor.r_max());
+    grid.insert(runtime, rays.batch(), {}, config.sensor.r_max());  // inverse sensor model, one batch per scan
   }
   return grid;
 }

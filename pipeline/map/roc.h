@@ -9,6 +9,7 @@
 
 #include "pipeline/map/grid_view.h"
 #include "pipeline/map/local_grid.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 
 namespace gmmx {
@@ -20,8 +21,7 @@ class Runtime;
 struct ReferenceGridConfig {
   Box box;                    ///< region evaluated, world metres (snapped outwards to the lattice)
   float resolution_m = 0.2f;  ///< Fig. 6 evaluates 0.1, 0.2 and 0.4 m
-  float r_max_m = 5.0f;       ///< split of the raw scans (Sec. VI)
-  LocalGridConfig model;      ///< inverse sensor model (p_hit, p_miss, clamps); size/resolution ignored
+  SensorModel sensor;         ///< split of the raw scans at r_max (Sec. VI) and the inverse sensor model
 };
 
 /// The reference grid: every frame's raw rays (scan_rays at r_max) traced into a grid covering the

@@ -7,11 +7,35 @@
 
 namespace gmmx {
 
-void ScanRays::append(const Frame& frame, float r_max_m) {
+namespace {
+
+constexpr std::uint8_t kDropped = 0, kOccupied = 1, kFree = 2;
+
+/// Sec. IV-A split of a return: inside the mapping range a hit, else free up to r_max.
+std::uint8_t classify_return(const Eigen::Vector3d& p, double r_max) {
+  const double r = p.norm();
+  if (!std::isfinite(r) || r <= 0.0) return kDropped;
+  return r < r_max ? kOccupied : kFree;
+}
+
+std::uint8_t classify_direction(const Eigen::Vector3d& d) {
+  const double n = d.norm();
+  return (!std::isfinite(n) || n <= 0.0) ? kDropped : kFree;
+}
+
+}  // namespace
+
+void ScanRays::append(const Frame& frame, float r_max_m) { append(frame, r_max_m, {}); }
+
+void ScanRays::append(const Frame& frame, float r_max_m, std::span<const std::uint8_t> classes) {
   if (!(r_max_m > 0.0f) || !std::isfinite(r_max_m)) {
     throw std::invalid_argument("ScanRays: r_max_m must be finite and > 0, got " + std::to_string(r_max_m));
   }
   if (!frame.T_W_S.matrix().allFinite()) throw std::invalid_argument("ScanRays: non-finite sensor pose");
+  const Eigen::Index n = frame.points.cols(), nd = frame.no_return_dirs.cols();
+  if (!classes.empty() && classes.size() != static_cast<std::size_t>(n + nd))
+    throw std::invalid_argument("ScanRays: " + std::to_string(classes.size()) + " split classes for " +
+                                std::to_string(n + nd) + " returns and directions");
   const Eigen::Vector3d o = frame.T_W_S.translation();
   const Eigen::Matrix3d R = frame.T_W_S.linear();
   origins_m.insert(origins_m.end(), {static_cast<float>(o.x()), static_cast<float>(o.y()), static_cast<float>(o.z())});
@@ -21,28 +45,25 @@ void ScanRays::append(const Frame& frame, float r_max_m) {
     endpoints_m.insert(endpoints_m.end(), {static_cast<float>(p_W.x()), static_cast<float>(p_W.y()), static_cast<float>(p_W.z())});
     occupied.push_back(occ ? 1 : 0);
   };
-  // Sec. IV-A split: returns inside the mapping range are hits, the rest free up to r_max.
-  for (Eigen::Index i = 0; i < frame.points.cols(); ++i) {
+  for (Eigen::Index i = 0; i < n; ++i) {
     const Eigen::Vector3d p = frame.points.col(i).cast<double>();
-    const double r = p.norm();
-    if (!std::isfinite(r) || r <= 0.0) {
-      ++dropped;
-      continue;
-    }
-    if (r < r_max) {
+    const std::uint8_t c = classes.empty() ? classify_return(p, r_max) : classes[static_cast<std::size_t>(i)];
+    if (c == kOccupied) {
       push(p, true);
+    } else if (c == kFree) {
+      push(p * (r_max / p.norm()), false);
     } else {
-      push(p * (r_max / r), false);
+      ++dropped;
     }
   }
-  for (Eigen::Index i = 0; i < frame.no_return_dirs.cols(); ++i) {
+  for (Eigen::Index i = 0; i < nd; ++i) {
     const Eigen::Vector3d d = frame.no_return_dirs.col(i).cast<double>();
-    const double n = d.norm();
-    if (!std::isfinite(n) || n <= 0.0) {
+    const std::uint8_t c = classes.empty() ? classify_direction(d) : classes[static_cast<std::size_t>(n + i)];
+    if (c == kDropped) {
       ++dropped;
       continue;
     }
-    push(d * (r_max / n), false);
+    push(d * (r_max / d.norm()), false);
   }
   if (occupied.size() > std::numeric_limits<std::uint32_t>::max()) throw std::length_error("ScanRays: too many rays");
   group_begin.push_back(static_cast<std::uint32_t>(occupied.size()));

@@ -7,6 +7,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "pipeline/types.h"
@@ -24,6 +25,9 @@ struct ScanRays {
 
   /// Appends a frame: points and no-return directions, transformed by frame.T_W_S. r_max_m must be > 0.
   void append(const Frame& frame, float r_max_m);
+  /// The same with the split already decided (mapping::SplitScan::classes: one per return, then one
+  /// per no-return direction; 0 dropped, 1 occupied, 2 free), so the rays follow the GMMs' split.
+  void append(const Frame& frame, float r_max_m, std::span<const std::uint8_t> classes);
   std::size_t ray_count() const { return occupied.size(); }
   rt::RayBatch batch() const;
   void clear();

@@ -1,6 +1,7 @@
 #include "pipeline/mapping/fit_scan.h"
 
 #include <algorithm>
+#include <stdexcept>
 
 #include "pipeline/mapping/gmm_ops.h"
 #include "runtime/timer.h"
@@ -40,17 +41,26 @@ Keyframe FitResult::keyframe(const Frame& frame, std::uint64_t id) const {
   return k;
 }
 
-FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig& config) {
+FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const SensorModel& sensor, const MappingConfig& config) {
+  rt::ScopedTimer total(nullptr, "fit.total");  // fit_split records fit.total
+  rt::ScopedTimer t_split(&runtime.profiler(), "fit.split");
+  // The split's blocks run in parallel inside the thread budget.
+  const SplitScan split = runtime.threads().run([&] { return split_scan(frame, sensor, config); });  // validates the config
+  const double split_s = t_split.stop();
+  FitResult out = fit_split(runtime, split, frame.T_W_S, config);
+  out.times.split_s = split_s;
+  out.times.total_s = total.stop();
+  return out;
+}
+
+FitResult fit_split(rt::Runtime& runtime, const SplitScan& split, const Pose& T_W_S, const MappingConfig& config) {
   rt::Profiler* prof = &runtime.profiler();
   rt::ScopedTimer total(prof, "fit.total");
+  if (config.windows < 1) throw std::invalid_argument("MappingConfig.windows must be >= 1");
+  if (config.components < 1) throw std::invalid_argument("MappingConfig.components must be >= 1");
   FitResult out;
-
-  rt::ScopedTimer t_split(prof, "fit.split");
-  // The split's blocks run in parallel inside the thread budget.
-  const SplitScan split = runtime.threads().run([&] { return split_scan(frame, config); });  // validates the config
   out.dropped_non_finite = split.dropped_non_finite;
   out.dropped_zero_range = split.dropped_zero_range;
-  out.times.split_s = t_split.stop();
 
   // Occupied windows 0..W-1 and free windows W..2W-1 in one batch: one launch per iteration.
   rt::ScopedTimer t_win(prof, "fit.windows");
@@ -72,8 +82,8 @@ FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig
     (w < W ? occ_parts : free_parts).push_back(to_gmm(f.gmm, f.points));
   }
   // Eqs. (5)-(6), then sensor -> world with T_W_S.
-  out.occupied = transform(merge(occ_parts), frame.T_W_S);
-  out.free = transform(merge(free_parts), frame.T_W_S);
+  out.occupied = transform(merge(occ_parts), T_W_S);
+  out.free = transform(merge(free_parts), T_W_S);
   out.times.merge_s = t_merge.stop();
   out.times.total_s = total.stop();
   return out;

@@ -50,6 +50,10 @@ struct FitResult {
 
 /// Throws std::invalid_argument on an invalid config. An empty scan (or one with no valid point)
 /// gives empty mixtures with support 0. Every covariance of the result is SPD.
-FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const MappingConfig& config);
+FitResult fit_scan(rt::Runtime& runtime, const Frame& frame, const SensorModel& sensor, const MappingConfig& config);
+
+/// The same from a scan already split (split_scan with the same config): windows, EM, merge and the
+/// transform by T_W_S. times.split_s is 0.
+FitResult fit_split(rt::Runtime& runtime, const SplitScan& split, const Pose& T_W_S, const MappingConfig& config);
 
 }  // namespace gmmx::mapping

@@ -27,10 +27,9 @@ struct EmConfig {
   int kmeans_iter = 5;
 };
 
+/// The mapping range r_max that splits a scan comes from the system's SensorModel
+/// (pipeline/sensor_model.h), which every function of this stage takes beside this config.
 struct MappingConfig {
-  /// Mapping range (m): returns at range >= r_max_m, and beams without return, become free-space
-  /// points at r_max_m along their direction (Fig. 3). 5 m: the paper's value (Section VI).
-  double r_max_m = 5.0;
   /// Windows of consecutive azimuth-ordered points per GMM (W). 10: the paper's value.
   int windows = 10;
   /// Components per window (M). 10: the paper's value, so a keyframe holds 2 * W * M = 200.

@@ -14,9 +14,9 @@
 namespace gmmx::mapping {
 namespace {
 
-void validate(const MappingConfig& c) {
-  if (!(c.r_max_m > 0.0) || !std::isfinite(c.r_max_m)) throw std::invalid_argument("r_max_m must be finite and > 0");
-  if (!(c.min_range_m >= 0.0) || !(c.min_range_m < c.r_max_m))
+void validate(const SensorModel& sensor, const MappingConfig& c) {
+  sensor.validate();
+  if (!(c.min_range_m >= 0.0) || !(c.min_range_m < sensor.r_max_m))
     throw std::invalid_argument("min_range_m must be >= 0 and < r_max_m");
   if (c.windows < 1) throw std::invalid_argument("windows must be >= 1");
   if (c.components < 1) throw std::invalid_argument("components must be >= 1");
@@ -42,18 +42,20 @@ std::uint16_t sector_of(float x, float y, std::size_t sectors) {
 
 }  // namespace
 
-SplitScan split_scan(const Frame& frame, const MappingConfig& config) {
-  validate(config);
+SplitScan split_scan(const Frame& frame, const SensorModel& sensor, const MappingConfig& config) {
+  validate(sensor, config);
   SplitScan out;
-  const auto r_max = static_cast<float>(config.r_max_m);
+  const double r_max_m = sensor.r_max_m;
+  const auto r_max = static_cast<float>(r_max_m);
   const auto r_min = static_cast<float>(config.min_range_m);
   const Eigen::Index n = frame.points.cols(), nd = frame.no_return_dirs.cols();
   // First pass: the class of every return and no-return direction; second pass: the copies, into
   // matrices of the exact size (no index lists, no intermediate free-point buffer). The returns go
   // in fixed blocks, in parallel in the caller's TBB arena; each block's counts give the offsets of
   // its copies, so the output is in scan order whatever ran which block.
-  enum : std::uint8_t { kDrop, kOccupied, kFree };
-  std::vector<std::uint8_t> cls(static_cast<std::size_t>(n + nd), kDrop);
+  constexpr std::uint8_t kDrop = SplitScan::kDropped, kOccupied = SplitScan::kOccupied, kFree = SplitScan::kFree;
+  std::vector<std::uint8_t>& cls = out.classes;
+  cls.assign(static_cast<std::size_t>(n + nd), kDrop);
   struct Counts {
     Eigen::Index occupied = 0, free = 0;
     std::size_t non_finite = 0, zero_range = 0;
@@ -120,7 +122,7 @@ SplitScan split_scan(const Frame& frame, const MappingConfig& config) {
         out.occupied.col(o++) = frame.points.col(i);
       } else if (c == kFree) {
         const Eigen::Vector3d p = frame.points.col(i).cast<double>();
-        out.free.col(f++) = (p * (config.r_max_m / p.norm())).cast<float>();
+        out.free.col(f++) = (p * (r_max_m / p.norm())).cast<float>();
       }
     }
   };
@@ -129,7 +131,7 @@ SplitScan split_scan(const Frame& frame, const MappingConfig& config) {
   for (Eigen::Index i = 0; i < nd; ++i) {
     if (cls[static_cast<std::size_t>(n + i)] != kFree) continue;
     const Eigen::Vector3d d = frame.no_return_dirs.col(i).cast<double>();
-    out.free.col(f++) = (d * (config.r_max_m / d.norm())).cast<float>();
+    out.free.col(f++) = (d * (r_max_m / d.norm())).cast<float>();
   }
   return out;
 }

@@ -12,6 +12,12 @@
 #include <tbb/parallel_for.h>
 
 namespace gmmx::planner {
+
+FrontierMetric parse_frontier_metric(const std::string& text) {
+  if (text == "euclidean") return FrontierMetric::Euclidean;
+  if (text == "geodesic") return FrontierMetric::Geodesic;
+  throw std::invalid_argument("unknown frontier metric '" + text + "' (expected euclidean or geodesic)");
+}
 namespace {
 
 void check_dims(const Eigen::Vector3i& dims) {

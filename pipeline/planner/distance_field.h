@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -66,6 +67,7 @@ enum class FrontierMetric {
   Euclidean,  ///< straight-line distance to the nearest frontier cell (the paper's [14]); can pull through walls
   Geodesic,   ///< shortest 26-connected path through known free cells (sqrt(1|2|3) * res steps)
 };
+FrontierMetric parse_frontier_metric(const std::string& text);  ///< euclidean|geodesic; throws std::invalid_argument
 
 /// Distance to the nearest site (mask != 0) in metres with the given metric. Geodesic distances are
 /// +inf at cells that are not known free or cannot reach a site through free cells.

@@ -10,6 +10,13 @@
 
 namespace gmmx::planner {
 
+GlobalFrontierMode parse_global_frontier_mode(const std::string& text) {
+  if (text == "off") return GlobalFrontierMode::Off;
+  if (text == "fallback") return GlobalFrontierMode::Fallback;
+  if (text == "always") return GlobalFrontierMode::Always;
+  throw std::invalid_argument("unknown global frontier mode '" + text + "' (expected off, fallback or always)");
+}
+
 void FrontierMemoryConfig::validate() const {
   auto fail = [](const std::string& what) { throw std::invalid_argument("FrontierMemoryConfig: " + what); };
   if (!(std::isfinite(resolution_m) && resolution_m > 0.0)) fail("resolution_m must be positive and finite");
@@ -244,10 +251,26 @@ void FrontierMemory::drop_given_up(const GridSpec& local, std::vector<std::uint8
 }
 
 std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f>& queries) const {
+  return distance_from(frontiers_, queries);
+}
+
+std::vector<float> FrontierMemory::distance_to(const Eigen::Vector3f& goal, const std::vector<Eigen::Vector3f>& queries) const {
+  std::vector<std::size_t> sources;
+  if (initialised() && goal.allFinite()) {
+    const Eigen::Vector3i c = spec_.cell_of(goal);
+    if (spec_.in_bounds(c.x(), c.y(), c.z())) sources.push_back(spec_.linear(c.x(), c.y(), c.z()));
+  }
+  std::vector<float> out = distance_from(sources, queries);
+  nearest_ = SIZE_MAX;  // the stall rule follows frontiers, not the goal
+  return out;
+}
+
+std::vector<float> FrontierMemory::distance_from(const std::vector<std::size_t>& sources,
+                                                 const std::vector<Eigen::Vector3f>& queries) const {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   std::vector<float> out(queries.size(), kInf);
   nearest_ = SIZE_MAX;
-  if (!initialised() || frontiers_.empty() || queries.empty()) return out;
+  if (!initialised() || sources.empty() || queries.empty()) return out;
   const std::size_t n = spec_.cell_count();
   auto free_cell = [&](std::size_t i) { return state_[i] == kFree || state_[i] == kMixed; };
   // The 26 neighbours as linear offsets with their edge lengths, for the start cells and Dijkstra;
@@ -314,7 +337,7 @@ std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f
     heap.emplace_back(d, static_cast<std::uint32_t>(j));
     std::push_heap(heap.begin(), heap.end(), std::greater<>());
   };
-  for (std::size_t f : frontiers_) {
+  for (std::size_t f : sources) {
     dist[f] = 0.0f;
     source_[f] = static_cast<std::uint32_t>(f);
     touched.push_back(f);

@@ -24,6 +24,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -40,6 +41,7 @@ enum class GlobalFrontierMode {
   Fallback,  ///< local-grid frontiers when the grid has one; else the memory's global frontiers
   Always,    ///< the memory's geodesic field always (it holds the local frontiers too, coarsely)
 };
+GlobalFrontierMode parse_global_frontier_mode(const std::string& text);  ///< off|fallback|always; throws std::invalid_argument
 
 struct FrontierMemoryConfig {
   GlobalFrontierMode mode = GlobalFrontierMode::Always;
@@ -100,6 +102,9 @@ class FrontierMemory {
   /// point lies outside the region. A point in another cell takes the best passable 26-neighbour.
   /// Not thread-safe (it reuses scratch storage): one caller at a time, as the planner's rounds are.
   std::vector<float> distance_at(const std::vector<Eigen::Vector3f>& queries) const;
+  /// The same distance to the coarse cell of `goal` instead of the frontiers (+inf everywhere when
+  /// the goal lies outside the region): the field that flies the vehicle home.
+  std::vector<float> distance_to(const Eigen::Vector3f& goal, const std::vector<Eigen::Vector3f>& queries) const;
 
   /// Clears local frontier cells whose coarse cell was given up (mask over local.spec's cells).
   void drop_given_up(const GridSpec& local, std::vector<std::uint8_t>& mask) const;
@@ -113,6 +118,7 @@ class FrontierMemory {
 
  private:
   void find_frontiers();
+  std::vector<float> distance_from(const std::vector<std::size_t>& sources, const std::vector<Eigen::Vector3f>& queries) const;
   void update_walls(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi);
 
   FrontierMemoryConfig config_;

@@ -106,10 +106,28 @@ const PlannerConfig& validated(const PlannerConfig& c) {
 
 }  // namespace
 
-Planner::Planner(rt::Runtime& runtime, PlannerConfig config)
-    : runtime_(runtime), config_(validated(config)), memory_(memory_config(config_)) {
+rt::CsqmiParams PlannerConfig::csqmi_params(const SensorModel& sensor) const {
+  rt::CsqmiParams p;
+  p.r_max_m = sensor.r_max();
+  p.step_m = csqmi.step_m;
+  p.noise_sigma_m = csqmi.noise_sigma_m;
+  p.band_cells = csqmi.band_cells;
+  p.certain_free_log_odds = certain_free_log_odds;
+  p.certain_occupied_log_odds = certain_occupied_log_odds;
+  return p;
+}
+
+Planner::Planner(rt::Runtime& runtime, PlannerConfig config, const SensorModel& sensor)
+    : runtime_(runtime), config_(validated(config)), sensor_((sensor.validate(), sensor)), memory_(memory_config(config_)) {
   beams_ = rt::lidar_beam_subset(config_.beam_elevations, config_.beam_azimuths,
                                  static_cast<float>(config_.beam_half_fov_rad));
+}
+
+void Planner::set_goal(const std::optional<Eigen::Vector3f>& goal) {
+  if (goal && config_.global_frontiers.mode == GlobalFrontierMode::Off)
+    throw std::invalid_argument("Planner::set_goal: flying to a goal needs the global frontier memory (it is off)");
+  if (goal && !goal->allFinite()) throw std::invalid_argument("Planner::set_goal: goal is not finite");
+  goal_ = goal;
 }
 
 PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& start) {
@@ -140,7 +158,10 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     rt::ScopedTimer t(profiler, "planner.frontier_memory");
     memory_.update(grid, bounds);
     memory_.note_position(start.position.cast<float>());
-    if (memory_first) d_memory = memory_.distance_at(queries);
+    if (goal_)
+      d_memory = memory_.distance_to(*goal_, queries);
+    else if (memory_first)
+      d_memory = memory_.distance_at(queries);
   };
   const Eigen::Vector3f margin(static_cast<float>(config_.travel_margin_m), static_cast<float>(config_.travel_margin_m),
                                static_cast<float>(config_.travel_margin_z_m));
@@ -187,10 +208,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
       const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
                              grid.spec.resolution_m};
       std::vector<double> info(feasible.size());
-      rt::CsqmiParams params = config_.csqmi;
-      params.certain_free_log_odds = config_.certain_free_log_odds;
-      params.certain_occupied_log_odds = config_.certain_occupied_log_odds;
-      rt::csqmi(runtime_, cg, params, endpoints, beams_, info);
+      if (!goal_) rt::csqmi(runtime_, cg, config_.csqmi_params(sensor_), endpoints, beams_, info);
       for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
     }
   };
@@ -211,9 +229,15 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   {
     rt::ScopedTimer t(profiler, "planner.frontier_distance");
 
-    if (!memory_first) d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
-    if (use_memory && (memory_first || !std::isfinite(d_frontier[0]))) {
+    if (goal_) {
+      d_frontier = std::move(d_memory);
+      result.to_goal = true;
+    } else if (!memory_first) {
+      d_frontier = site_distance_at(grid, frontiers_, config_.frontier_metric, queries, budget);
+    }
+    if (!goal_ && use_memory && (memory_first || !std::isfinite(d_frontier[0]))) {
       d_frontier = memory_first ? std::move(d_memory) : memory_.distance_at(queries);
+      result.memory_frontier_distance_m = d_frontier[0];
       memory_.note_progress(d_frontier[0]);
       result.global_frontier = true;
       if (memory_first && !std::isfinite(d_frontier[0])) {

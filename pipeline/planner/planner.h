@@ -6,17 +6,28 @@
 // (line 8); the argmax of I + alpha V over the feasible candidates (Eq. 9), or the stopping
 // primitive from the current state when none is feasible.
 
+#include <limits>
+#include <optional>
 #include <vector>
 
 #include "pipeline/map/grid_view.h"
 #include "pipeline/planner/distance_field.h"
 #include "pipeline/planner/frontier_memory.h"
 #include "pipeline/planner/motion_primitive.h"
+#include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
 #include "runtime/csqmi.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::planner {
+
+/// CSQMI's beam sampling (runtime/csqmi.h's CsqmiParams without the beam length, which is the
+/// sensor model's mapping range r_max, Sec. VI).
+struct CsqmiConfig {
+  float step_m = 0.0f;         ///< sample spacing along a beam; <= 0: one cell
+  float noise_sigma_m = 0.1f;  ///< range noise s: half a 0.2 m cell, the grid's quantisation dominates the VLP-16's 3 cm
+  int band_cells = 0;          ///< |j - l| truncation; <= 0: automatic (runtime/csqmi.h)
+};
 
 struct PlannerConfig {
   PrimitiveLibraryConfig primitives;  ///< Table I and the velocity bounds
@@ -39,7 +50,7 @@ struct PlannerConfig {
   /// a fully unknown view, so V decides once the local information is exhausted (the paper's purpose
   /// for V: avoid myopic decisions) without drowning I.
   double alpha = 10.0;
-  rt::CsqmiParams csqmi;              ///< r_max 5 m (the paper's mapping range), s = 0.1 m, one-cell steps
+  CsqmiConfig csqmi;                  ///< s = 0.1 m, one-cell steps; beams of the sensor model's r_max
   /// For I, known cells at the map's log-odds clamps count as certain: a clamped cell cannot become
   /// more certain, so observing it yields no realisable information. Without this, CSQMI of free
   /// cells at OctoMap's clamp p = 0.1192 (~3 nats per 5 m beam) swamps that of unknown space and
@@ -70,6 +81,8 @@ struct PlannerConfig {
   void validate() const;
   /// z_scale of the safety field: collision_radius_m / collision_half_height_m (1 for a point vehicle).
   double vertical_scale() const { return collision_radius_m > 0.0 ? collision_radius_m / collision_half_height_m : 1.0; }
+  /// The CSQMI kernel's parameters: csqmi's sampling, beams of sensor.r_max_m, the certainty clamps.
+  rt::CsqmiParams csqmi_params(const SensorModel& sensor) const;
 };
 
 /// The scores of one candidate (Algorithm 1 lines 5-10).
@@ -95,6 +108,10 @@ struct PlanResult {
   bool global_frontier = false;           ///< d(x) came from the global frontier memory
   std::size_t global_frontier_cells = 0;  ///< live frontier cells of the memory (0 when it is off)
   std::size_t frontiers_given_up = 0;     ///< coarse frontier cells the memory has given up so far
+  /// The memory's geodesic distance from the start to its nearest live frontier (+inf: none
+  /// reachable; NaN when the memory is off or was not asked this round). The completion rule.
+  double memory_frontier_distance_m = std::numeric_limits<double>::quiet_NaN();
+  bool to_goal = false;                   ///< d(x) was the distance to the goal (set_goal), I was not scored
 };
 
 /// Algorithm 1 line 5. The path (the primitive over [0, T]) and the stopping path (the primitive
@@ -114,11 +131,19 @@ double safety_clearance(const DistanceField& obstacles, const Candidate& candida
 
 class Planner {
  public:
-  explicit Planner(rt::Runtime& runtime, PlannerConfig config = {});
+  /// CSQMI's beams are sensor.r_max_m long.
+  explicit Planner(rt::Runtime& runtime, PlannerConfig config = {}, const SensorModel& sensor = {});
 
   /// One planning round from `start` on the local grid; frontiers are restricted to `bounds`.
   /// Throws std::invalid_argument on an invalid grid view or a non-finite state.
   PlanResult plan(const GridView& grid, const Box& bounds, const State& start);
+
+  /// With a goal, d(x) is the memory's geodesic distance to the goal instead of to the frontiers and
+  /// the objective is alpha V alone (CSQMI is not computed): the vehicle flies to the goal through
+  /// known space. Needs the global frontier memory (throws std::invalid_argument when it is off).
+  /// nullopt: back to exploring.
+  void set_goal(const std::optional<Eigen::Vector3f>& goal);
+  const std::optional<Eigen::Vector3f>& goal() const { return goal_; }
 
   const PlannerConfig& config() const { return config_; }
   /// The obstacle field and frontier mask of the last plan() (for plots and debugging; the frontier
@@ -130,11 +155,13 @@ class Planner {
  private:
   rt::Runtime& runtime_;
   PlannerConfig config_;
+  SensorModel sensor_;
   std::vector<float> beams_;
   DistanceField obstacles_;
   std::vector<std::uint8_t> obstacle_sites_;
   std::vector<std::uint8_t> frontiers_;
   FrontierMemory memory_;
+  std::optional<Eigen::Vector3f> goal_;
 };
 
 }  // namespace gmmx::planner

@@ -65,6 +65,8 @@ struct ExploreArgs {
   std::string non_keyframes = "raw";
   std::string frontier = "";
   std::string global_frontiers = "always";
+  std::string bounds;
+  std::string after_complete = "stop";
 };
 
 /// The script directory: beside the source tree the binary was built from, or GMMX_SCRIPTS_DIR.
@@ -148,6 +150,12 @@ const Command kExplore{
                      "none) or always")
           ->check(CLI::IsMember({"off", "fallback", "always"}))
           ->capture_default_str();
+      sub.add_option("--bounds", args->bounds,
+                     "xmin,ymin,zmin,xmax,ymax,zmax: the exploration bounds, a geofence (default: the world's box)");
+      sub.add_option("--after-complete", args->after_complete,
+                     "once no reachable frontier is left: stop the run, return to the start, or continue")
+          ->check(CLI::IsMember({"stop", "return", "continue"}))
+          ->capture_default_str();
       return [args, &globals] {
         rt::Runtime runtime(globals.runtime_options());
         const sim::World world = sim::load_world(args->world, args->seed);
@@ -166,17 +174,15 @@ const Command kExplore{
           start = world.starts[static_cast<std::size_t>(args->start)];
         }
         explore::ExplorerConfig config;
-        config.mode = explore::parse_mode(args->mode);
+        config.onboard.mode = onboard::parse_mode(args->mode);
         config.duration_s = args->duration_s;
         config.seed = args->seed;
-        config.non_keyframes = args->non_keyframes == "fit"    ? explore::NonKeyframeInsert::Fit
-                               : args->non_keyframes == "skip" ? explore::NonKeyframeInsert::Skip
-                                                               : explore::NonKeyframeInsert::Raw;
-        if (args->frontier == "euclidean") config.planner.frontier_metric = planner::FrontierMetric::Euclidean;
-        if (args->frontier == "geodesic") config.planner.frontier_metric = planner::FrontierMetric::Geodesic;
-        config.planner.global_frontiers.mode = args->global_frontiers == "off"      ? planner::GlobalFrontierMode::Off
-                                               : args->global_frontiers == "always" ? planner::GlobalFrontierMode::Always
-                                                                                    : planner::GlobalFrontierMode::Fallback;
+        config.onboard.non_keyframes = onboard::parse_non_keyframes(args->non_keyframes);
+        planner::PlannerConfig& pc = config.onboard.planner;
+        if (!args->frontier.empty()) pc.frontier_metric = planner::parse_frontier_metric(args->frontier);
+        pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
+        if (!args->bounds.empty()) config.bounds = explore::parse_bounds(args->bounds);
+        config.after_complete = explore::parse_after_complete(args->after_complete);
 
         explore::Explorer explorer(runtime, world, start, config);
         RunRecorder recorder(args->out);
@@ -212,6 +218,9 @@ const Command kExplore{
         std::printf("  collisions %d, minimum clearance %.2f m, plans %llu (%llu without a feasible action)%s\n",
                     summary.collisions, summary.min_clearance_m, static_cast<unsigned long long>(summary.plans),
                     static_cast<unsigned long long>(summary.plans_stopped), summary.stopped_early ? ", stopped early" : "");
+        if (summary.complete_t_s >= 0.0)
+          std::printf("  exploration complete at t = %.1f s%s\n", summary.complete_t_s,
+                      summary.returned_home ? ", returned to the start" : "");
         std::printf("  outputs in %s\n", args->out.c_str());
         print_profile(globals, runtime);
         return summary.collisions == 0 ? 0 : 3;

@@ -61,8 +61,8 @@ std::string window_stats(const std::vector<mapping::WindowSummary>& ws) {
   return buf;
 }
 
-nlohmann::json summary_json(const mapping::FitResult& r, const mapping::MappingConfig& cfg, const std::string& source,
-                            const std::string& backend) {
+nlohmann::json summary_json(const mapping::FitResult& r, const SensorModel& sensor, const mapping::MappingConfig& cfg,
+                            const std::string& source, const std::string& backend) {
   auto windows = [](const std::vector<mapping::WindowSummary>& ws) {
     nlohmann::json a = nlohmann::json::array();
     for (const auto& w : ws)
@@ -76,7 +76,7 @@ nlohmann::json summary_json(const mapping::FitResult& r, const mapping::MappingC
   return {{"source", source},
           {"backend", backend},
           {"config",
-           {{"r_max_m", cfg.r_max_m},
+           {{"r_max_m", sensor.r_max_m},
             {"windows", cfg.windows},
             {"components", cfg.components},
             {"tol", cfg.em.tol},
@@ -101,6 +101,7 @@ struct FitOptions {
   bool synthetic = false;
   std::string pose;
   std::string out;
+  SensorModel sensor;
   mapping::MappingConfig cfg;
 };
 
@@ -114,7 +115,7 @@ const Command kFit{
       sub.add_option("--out", o->out, "output keyframe: FILE.json (JSON) or FILE.gmmx (link format v1 map file)");
       sub.add_option("--windows", o->cfg.windows, "windows W per GMM (paper: 10)")->check(CLI::Range(1, 100000));
       sub.add_option("--components", o->cfg.components, "components M per window (paper: 10)")->check(CLI::Range(1, 100000));
-      sub.add_option("--rmax", o->cfg.r_max_m, "mapping range r_max in m (paper: 5)")->check(CLI::PositiveNumber);
+      sub.add_option("--rmax", o->sensor.r_max_m, "mapping range r_max in m (paper: 5)")->check(CLI::PositiveNumber);
       sub.add_option("--tol", o->cfg.em.tol, "EM tolerance on the mean log-likelihood change (default 1e-3)")
           ->check(CLI::NonNegativeNumber);
       sub.add_option("--max-iter", o->cfg.em.max_iter, "EM iteration limit (default 100)")->check(CLI::Range(1, 1000000));
@@ -140,11 +141,11 @@ const Command kFit{
           source = o->scan;
         }
         if (!o->pose.empty()) frame.T_W_S = parse_pose(o->pose);
-        const auto r = mapping::fit_scan(runtime, frame, o->cfg);
+        const auto r = mapping::fit_scan(runtime, frame, o->sensor, o->cfg);
         if (!globals.quiet) {
           std::printf("scan: %s: %ld returns, %ld no-return beams; %lu occupied, %lu free points (r_max %.2f m); dropped %lu non-finite, %lu zero-range\n",
                       source.c_str(), static_cast<long>(frame.points.cols()), static_cast<long>(frame.no_return_dirs.cols()),
-                      static_cast<unsigned long>(r.occupied.support), static_cast<unsigned long>(r.free.support), o->cfg.r_max_m,
+                      static_cast<unsigned long>(r.occupied.support), static_cast<unsigned long>(r.free.support), o->sensor.r_max_m,
                       static_cast<unsigned long>(r.dropped_non_finite + dropped_in_file),
                       static_cast<unsigned long>(r.dropped_zero_range));
           std::printf("backend: %s\n", runtime.describe().c_str());
@@ -161,7 +162,7 @@ const Command kFit{
           if (const auto dir = std::filesystem::path(o->out).parent_path(); !dir.empty())
             std::filesystem::create_directories(dir);
           if (ext == ".json") {
-            mapping::write_keyframe_json(o->out, kf, summary_json(r, o->cfg, source, runtime.describe()));
+            mapping::write_keyframe_json(o->out, kf, summary_json(r, o->sensor, o->cfg, source, runtime.describe()));
           } else if (ext == ".gmmx") {
             link::save_map(o->out, std::span<const Keyframe>(&kf, 1));
           } else {

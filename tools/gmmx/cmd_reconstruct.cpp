@@ -118,7 +118,8 @@ const Command kReconstruct{
           const Box box = parse_box(o->box);
           LocalGridConfig gc;
           gc.resolution_m = o->resolution_m;
-          LocalGrid grid = LocalGrid::covering(box, gc);
+          const SensorModel sensor;  // the model gmmx maps are made with (docs/map.md)
+          LocalGrid grid = LocalGrid::covering(box, gc, sensor);
           ReconstructionOptions ro;
           ro.seed = o->seed;
           ro.sample_ratio = o->sample_ratio;
@@ -143,7 +144,7 @@ const Command kReconstruct{
             for (std::size_t i = 0; i < centres.size(); ++i) cloud.points.col(static_cast<Eigen::Index>(i)) = centres[i];
             io::write_point_cloud(o->out, cloud);
           } else {
-            write_octomap(o->out, v, OctomapExportModel::from(gc));
+            write_octomap(o->out, v, sensor);
           }
           if (!globals.quiet) {
             const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
