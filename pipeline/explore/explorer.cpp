@@ -172,6 +172,7 @@ struct Explorer::State {
   RunSummary summary;
   RunRecorder* recorder = nullptr;
   const std::function<void(const Progress&)>* progress = nullptr;
+  ExplorerObserver observer;
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
@@ -200,6 +201,7 @@ struct Explorer::State {
 
   /// Adopts a planning round's result from t0 on; `current` is the state it replaces there.
   void adopt(const planner::PlanResult& result, double t0, const planner::State& current) {
+    if (observer.plan) observer.plan(current, result);
     if (recorder) {
       PlanSample p;
       p.t = t0;
@@ -286,6 +288,7 @@ struct Explorer::State {
       rt::ScopedTimer timer(&runtime.profiler(), "sim.lidar");
       frame = lidar.scan(caster, T_W_S, t, tick, &runtime.threads());
     }
+    if (observer.frame) observer.frame(frame);
     const onboard::PreparedScan scan = robot.prepare(frame);
     ledger.record("raw", MessageKind::RawScan, link::raw_scan_message_bytes(static_cast<std::size_t>(frame.points.cols())), t);
     // The evaluation's metrics grid and the onboard module share nothing but the scan's rays: the
@@ -358,6 +361,7 @@ Explorer::Explorer(rt::Runtime& runtime, const sim::World& world, const sim::Sta
 Explorer::~Explorer() = default;
 
 bool Explorer::step() { return s_->step(); }
+void Explorer::set_observer(ExplorerObserver observer) { s_->observer = std::move(observer); }
 
 RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const Progress&)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();

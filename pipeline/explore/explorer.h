@@ -86,6 +86,13 @@ struct Progress {
   std::uint64_t bytes_sent = 0;
 };
 
+/// Callbacks for recording what the harness feeds the onboard module and gets back (tests, replays).
+struct ExplorerObserver {
+  std::function<void(const Frame&)> frame;  ///< each simulated frame, before the onboard module sees it
+  /// each adopted planning round: the state it planned from and its result
+  std::function<void(const planner::State&, const planner::PlanResult&)> plan;
+};
+
 class Explorer {
  public:
   /// Throws std::invalid_argument on an invalid config or a start pose that is out of bounds or
@@ -109,6 +116,7 @@ class Explorer {
 
   /// One sensor tick of step mode (exposed for tests). Returns false once the run is over.
   bool step();
+  void set_observer(ExplorerObserver observer);
 
   double time_s() const;
   const onboard::Onboard& onboard() const;
