@@ -409,6 +409,7 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
   // the current primitive, whose stopping primitive was checked) and a new one is requested.
   const double lookahead_s = 0.5 * s.cfg.onboard.planner.primitives.replan_period_s;
   const bool concurrent = s.runtime.threads().threads() > 1;
+  const auto final_tick = static_cast<std::uint64_t>(std::floor(s.cfg.duration_s / period + 1e-9));
 
   struct PendingPlan {
     double start_t = 0.0;
@@ -433,10 +434,12 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
                                                   std::chrono::duration<double>(static_cast<double>(last_tick + 1) * period)));
         due = last_tick + 1;
       }
-      if (!first && due > last_tick + 1) s.summary.frames_dropped += due - last_tick - 1;
+      // Ticks skipped up to the last one of the run count as dropped (not those beyond its end).
+      const std::uint64_t skipped_to = std::min(due, final_tick + 1);
+      if (!first && skipped_to > last_tick + 1) s.summary.frames_dropped += skipped_to - last_tick - 1;
       first = false;
       last_tick = due;
-      if (static_cast<double>(due) * period > s.cfg.duration_s + 1e-9) break;
+      if (due > final_tick) break;
       s.tick = due;
       s.t = static_cast<double>(due) * period;
 
