@@ -22,25 +22,11 @@ int floor_div(double v, double res) {
 }
 }  // namespace
 
-SparseLogOddsGrid::SparseLogOddsGrid(float resolution_m, rt::LogOddsParams params)
-    : resolution_m_(resolution_m), params_(params) {
+SparseLogOddsGrid::SparseLogOddsGrid(float resolution_m, rt::LogOddsParams params, std::size_t memory_limit_bytes)
+    : resolution_m_(resolution_m), params_(params), grid_(std::numeric_limits<float>::quiet_NaN(), memory_limit_bytes) {
   if (!(resolution_m > 0.0f) || !std::isfinite(resolution_m)) {
     throw std::invalid_argument("SparseLogOddsGrid: resolution_m must be finite and > 0");
   }
-}
-
-std::size_t SparseLogOddsGrid::KeyHash::operator()(const Eigen::Vector3i& k) const {
-  // Teschner et al. spatial hash primes.
-  const auto ux = static_cast<std::uint64_t>(static_cast<std::uint32_t>(k.x()));
-  const auto uy = static_cast<std::uint64_t>(static_cast<std::uint32_t>(k.y()));
-  const auto uz = static_cast<std::uint64_t>(static_cast<std::uint32_t>(k.z()));
-  return static_cast<std::size_t>((ux * 73856093u) ^ (uy * 19349663u) ^ (uz * 83492791u));
-}
-
-Eigen::Vector3i SparseLogOddsGrid::block_of(const Eigen::Vector3i& key) {
-  Eigen::Vector3i b;
-  for (int a = 0; a < 3; ++a) b[a] = key[a] >= 0 ? key[a] / kBlockEdge : -((-key[a] + kBlockEdge - 1) / kBlockEdge);
-  return b;
 }
 
 Eigen::Vector3i SparseLogOddsGrid::key_of(const Eigen::Vector3f& p_W) const {
@@ -54,35 +40,26 @@ Eigen::Vector3f SparseLogOddsGrid::center_of(const Eigen::Vector3i& key) const {
 }
 
 std::optional<float> SparseLogOddsGrid::log_odds(const Eigen::Vector3i& key) const {
-  const Eigen::Vector3i b = block_of(key);
-  const auto it = blocks_.find(b);
-  if (it == blocks_.end()) return std::nullopt;
-  const Eigen::Vector3i l = key - b * kBlockEdge;
-  const std::size_t i = static_cast<std::size_t>(l.x() + kBlockEdge * (l.y() + kBlockEdge * l.z()));
-  if (!it->second->known[i]) return std::nullopt;
-  return it->second->log_odds[i];
+  const float l = grid_.get(key);
+  if (l != l) return std::nullopt;  // NaN: unknown
+  return l;
 }
 
 bool SparseLogOddsGrid::update(const Eigen::Vector3i& key, bool occupied, float* new_log_odds) {
-  const Eigen::Vector3i b = block_of(key);
-  auto& slot = blocks_[b];
-  if (!slot) slot = std::make_unique<Block>();
-  const Eigen::Vector3i l = key - b * kBlockEdge;
-  const std::size_t i = static_cast<std::size_t>(l.x() + kBlockEdge * (l.y() + kBlockEdge * l.z()));
-  const bool was_known = slot->known[i] != 0;
-  const float old = was_known ? slot->log_odds[i] : 0.0f;
+  float& cell = grid_.at(key);
+  const bool was_known = cell == cell;
+  const float old = was_known ? cell : 0.0f;
   // The same formula as the dense grids (kernels/raytrace.h gmmx_rt_apply_cell).
   float v = old + (occupied ? params_.hit : params_.miss);
   v = std::clamp(v, params_.clamp_min, params_.clamp_max);
-  slot->log_odds[i] = v;
-  slot->known[i] = 1;
+  cell = v;
   if (!was_known) ++known_;
   if (new_log_odds) *new_log_odds = v;
   return !was_known || v != old;
 }
 
 void SparseLogOddsGrid::clear() {
-  blocks_.clear();
+  grid_.clear();
   known_ = 0;
 }
 

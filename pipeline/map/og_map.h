@@ -4,16 +4,14 @@
 // scan's changeset (the voxels whose log-odds changed, 4 float32 each: x, y, z, log-odds) is what
 // the link carries (serialised by pipeline/map/link.h).
 
-#include <array>
 #include <cstddef>
 #include <cstdint>
-#include <memory>
 #include <optional>
-#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "pipeline/map/block_grid.h"
 #include "pipeline/map/grid_view.h"
 #include "pipeline/map/local_grid.h"
 #include "pipeline/map/scan_rays.h"
@@ -34,13 +32,17 @@ struct ChangedVoxel {
 using Changeset = std::vector<ChangedVoxel>;
 
 /// A global sparse log-odds grid on the world lattice (cell boundaries at k * resolution_m, as
-/// OctoMap's keys and LocalGrid's default lattice): a hash map of 16^3-cell blocks.
+/// OctoMap's keys and LocalGrid's default lattice): a BlockGrid (pipeline/map/block_grid.h) of
+/// 16^3-cell blocks of float log-odds, NaN for an unknown cell.
 class SparseLogOddsGrid {
  public:
-  static constexpr int kBlockEdge = 16;  ///< cells per block edge: 4096 cells, 16 KiB of log-odds + 4 KiB flags
+  static constexpr int kBlockEdgeLog2 = 4;
+  static constexpr int kBlockEdge = 1 << kBlockEdgeLog2;  ///< cells per block edge: 4096 cells, 16 KiB of log-odds
   static constexpr int kBlockCells = kBlockEdge * kBlockEdge * kBlockEdge;
+  using Grid = BlockGrid<float, kBlockEdgeLog2>;
 
-  explicit SparseLogOddsGrid(float resolution_m = 0.2f, rt::LogOddsParams params = {});
+  explicit SparseLogOddsGrid(float resolution_m = 0.2f, rt::LogOddsParams params = {},
+                             std::size_t memory_limit_bytes = kDefaultMapMemoryLimitBytes);
 
   float resolution_m() const { return resolution_m_; }
   const rt::LogOddsParams& params() const { return params_; }
@@ -51,37 +53,30 @@ class SparseLogOddsGrid {
   /// Log-odds of a key, nullopt when unknown.
   std::optional<float> log_odds(const Eigen::Vector3i& key) const;
   /// Applies one update (hit if occupied, else miss; unknown starts at 0; clamped). Returns true if
-  /// the stored log-odds changed (a newly known cell always counts as changed).
+  /// the stored log-odds changed (a newly known cell always counts as changed). Throws
+  /// std::length_error when a new block would exceed the memory limit.
   bool update(const Eigen::Vector3i& key, bool occupied, float* new_log_odds = nullptr);
 
   std::size_t known_cells() const { return known_; }
-  std::size_t block_count() const { return blocks_.size(); }
-  /// Calls f(key, log_odds) for every known cell (block order unspecified).
+  std::size_t block_count() const { return grid_.block_count(); }
+  std::size_t memory_bytes() const { return grid_.memory_bytes(); }
+  const Grid& grid() const { return grid_; }
+  /// Calls f(key, log_odds) for every known cell (blocks in allocation order).
   template <class F>
   void for_each_known(F&& f) const {
-    for (const auto& [bkey, block] : blocks_) {
+    grid_.for_each_block([&](const Eigen::Vector3i& bkey, const Grid::Block& block) {
       for (int i = 0; i < kBlockCells; ++i) {
-        if (!block->known[static_cast<std::size_t>(i)]) continue;
-        const Eigen::Vector3i local(i % kBlockEdge, (i / kBlockEdge) % kBlockEdge, i / (kBlockEdge * kBlockEdge));
-        f(Eigen::Vector3i(bkey * kBlockEdge + local), block->log_odds[static_cast<std::size_t>(i)]);
+        const float l = block.cells[static_cast<std::size_t>(i)];
+        if (l == l) f(Grid::cell_key(bkey, i), l);  // NaN: unknown
       }
-    }
+    });
   }
   void clear();
 
  private:
-  struct Block {
-    std::array<float, kBlockCells> log_odds{};
-    std::array<std::uint8_t, kBlockCells> known{};
-  };
-  struct KeyHash {
-    std::size_t operator()(const Eigen::Vector3i& k) const;
-  };
-  static Eigen::Vector3i block_of(const Eigen::Vector3i& key);
-
   float resolution_m_;
   rt::LogOddsParams params_;
-  std::unordered_map<Eigen::Vector3i, std::unique_ptr<Block>, KeyHash> blocks_;
+  Grid grid_;
   std::size_t known_ = 0;
 };
 
