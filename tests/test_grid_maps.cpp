@@ -297,7 +297,8 @@ TEST(EntropyGrid, IncrementalEqualsRecomputedAndClosedForm) {
     eg.insert_scan(runtime, room_scan(rng, Eigen::Vector3d(rng.uniform(-5, 5), rng.uniform(-5, 5), 0.0)));
     EXPECT_EQ(eg.entropy_nats(), eg.recompute_entropy_nats()) << "scan " << scan;  // fixed point: exact
     // Closed form in double over the cells, p_i = sigmoid(l_i), unknown p = 0.5.
-    const GridView v = eg.view();
+    const DenseCells cells = eg.dense(CellBox{eg.origin_key(), eg.origin_key() + eg.spec().dims});
+    const GridView v = cells.view();
     double h = 0.0;
     std::size_t known = 0;
     for (std::size_t i = 0; i < v.spec.cell_count(); ++i) {

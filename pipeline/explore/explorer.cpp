@@ -66,11 +66,12 @@ EntropyGridConfig entropy_config(const sim::World& world, const ExplorerConfig& 
   EntropyGridConfig e;
   e.bounds = world.bounds;
   e.resolution_m = c.grid.resolution_m;
-  e.r_max_m = static_cast<float>(c.mapping.r_max_m);
-  e.p_hit = c.grid.p_hit;
-  e.p_miss = c.grid.p_miss;
-  e.p_clamp_min = c.grid.p_clamp_min;
-  e.p_clamp_max = c.grid.p_clamp_max;
+  e.sensor.r_max_m = c.mapping.r_max_m;
+  e.sensor.p_hit = c.grid.p_hit;
+  e.sensor.p_miss = c.grid.p_miss;
+  e.sensor.p_clamp_min = c.grid.p_clamp_min;
+  e.sensor.p_clamp_max = c.grid.p_clamp_max;
+  e.sensor.p_occupied = c.grid.p_occupied;
   return e;
 }
 
