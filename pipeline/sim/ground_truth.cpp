@@ -44,12 +44,15 @@ MeshVoxels::MeshVoxels(const TriangleMesh& mesh, const Box& box, float resolutio
   // Cells are tested slightly enlarged (by 1e-4 of the resolution): a surface lying exactly on a
   // cell face then marks the cells on both sides instead of possibly neither after rounding of the
   // cell centres, so the occupied cells always form a closed barrier for the flood fill.
+  // The candidates are the cells that the triangle's bounding box, grown by the same margin, meets
+  // (both cells of a face the triangle lies on).
   const Eigen::Vector3f half = Eigen::Vector3f::Constant(0.5f * resolution_m * (1.0f + 1e-4f));
+  const Eigen::Vector3f margin = Eigen::Vector3f::Constant(0.5f * resolution_m * 1e-4f);
   for (Eigen::Index t = 0; t < mesh.triangles.cols(); ++t) {
     const Eigen::Vector3f a = mesh.vertices.col(mesh.triangles(0, t));
     const Eigen::Vector3f b = mesh.vertices.col(mesh.triangles(1, t));
     const Eigen::Vector3f c = mesh.vertices.col(mesh.triangles(2, t));
-    const Eigen::Vector3f lo = a.cwiseMin(b).cwiseMin(c), hi = a.cwiseMax(b).cwiseMax(c);
+    const Eigen::Vector3f lo = a.cwiseMin(b).cwiseMin(c) - margin, hi = a.cwiseMax(b).cwiseMax(c) + margin;
     Eigen::Vector3i i0 = spec_.cell_of(lo), i1 = spec_.cell_of(hi);
     bool outside = false;
     for (int k = 0; k < 3; ++k) {
