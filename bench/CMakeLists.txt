@@ -13,3 +13,13 @@ foreach(src IN LISTS GMMX_BENCH_SOURCES)
   target_compile_definitions(${name} PRIVATE GMMX_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
   gmmx_set_target_properties(${name})
 endforeach()
+
+# bench_sparse compares the block hash with OpenVDB (Debian libopenvdb-dev) when it is installed.
+find_path(GMMX_OPENVDB_INCLUDE_DIR openvdb/openvdb.h)
+find_library(GMMX_OPENVDB_LIBRARY openvdb)
+if(GMMX_OPENVDB_INCLUDE_DIR AND GMMX_OPENVDB_LIBRARY)
+  target_link_libraries(bench_sparse PRIVATE ${GMMX_OPENVDB_LIBRARY})
+  target_compile_definitions(bench_sparse PRIVATE GMMX_HAVE_OPENVDB=1)
+else()
+  message(STATUS "OpenVDB not found: bench_sparse is built without its OpenVDB cases (install libopenvdb-dev)")
+endif()
