@@ -33,5 +33,7 @@ foreach(src IN LISTS GMMX_TEST_SOURCES)
   target_include_directories(${name} PRIVATE ${OCTOMAP_INCLUDE_DIRS})
   add_dependencies(${name} gmmx)
   gmmx_set_target_properties(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  # The coverage ground truth is cached (pipeline/sim/reachable.h): in the build tree, not the home.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+                       ENVIRONMENT "GMMX_CACHE_DIR=${CMAKE_BINARY_DIR}/cache")
 endforeach()

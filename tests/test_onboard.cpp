@@ -236,8 +236,16 @@ TEST(Explore, CompletionStopsTheRunOrFliesHome) {
   EXPECT_FALSE(s.stopped_early);
   EXPECT_EQ(s.collisions, 0);
   EXPECT_TRUE(stop.onboard().exploration_complete());
-  // Most of the room's 12 x 8 x 3 m minus the pillar is known by then.
+  // Most of the room's 12 x 8 x 3 m minus the pillar is known by then: all of the reachable free space
+  // (the cells no wall overlaps, pipeline/sim/reachable.h), which was covered in order before.
   EXPECT_GT(s.explored_m3, 0.75 * 12.0 * 8.0 * 3.0);
+  EXPECT_GT(s.reachable_m3, 0.7 * 12.0 * 8.0 * 3.0);
+  EXPECT_GE(s.coverage_end, 0.99);
+  for (std::size_t i = 0; i + 1 < s.time_to_coverage_s.size(); ++i) {
+    EXPECT_GE(s.time_to_coverage_s[i], 0.0) << RunSummary::kCoverageLevels[i];
+    EXPECT_LE(s.time_to_coverage_s[i], s.time_to_coverage_s[i + 1]);
+  }
+  EXPECT_LE(s.time_to_coverage_s.back(), s.complete_t_s);
 
   config.after_complete = explore::AfterComplete::Return;
   explore::Explorer home(runtime, world, start, config);

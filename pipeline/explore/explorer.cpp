@@ -14,6 +14,8 @@
 
 #include <tbb/task_group.h>
 
+#include "pipeline/sim/reachable.h"
+
 #include "runtime/timer.h"
 
 namespace gmmx::explore {
@@ -133,6 +135,7 @@ struct Explorer::State {
                                   " m clearance to the world (the planner needs " +
                                   std::to_string(cfg.onboard.planner.collision_radius_m) + " m)");
     robot.declare_free(start.position_m, std::min(cfg.start_free_radius_m, static_cast<double>(clearance)));
+    if (cfg.reachable_coverage) measure_reachable(start);
     home = start.position_m;
     trajectory = planner::MotionPrimitive::stopping(planner::State::hover(start.position_m, start.yaw_rad),
                                                     cfg.onboard.planner.primitives.stop_duration_s);
@@ -176,6 +179,26 @@ struct Explorer::State {
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
+  /// The coverage ground truth (harness side only: the onboard module never sees it).
+  void measure_reachable(const sim::StartPose& start) {
+    rt::ScopedTimer timer(&runtime.profiler(), "metrics.reachable");
+    sim::ReachableQuery q;
+    q.start_m = start.position_m.cast<float>();
+    q.bounds = *cfg.bounds;
+    q.resolution_m = cfg.onboard.grid.resolution_m;
+    sim::Reachable r = sim::reachable_cached(runtime, world.mesh, q);
+    summary.reachable_m3 = r.volume_m3;
+    entropy.set_region(std::make_shared<const CellSet>(std::move(r.cells)));
+  }
+
+  void update_coverage() {
+    if (!entropy.region() || entropy.region_cells() == 0) return;
+    const double c = entropy.region_known_fraction();
+    summary.coverage_end = c;
+    for (std::size_t i = 0; i < summary.time_to_coverage_s.size(); ++i)
+      if (summary.time_to_coverage_s[i] < 0.0 && c >= RunSummary::kCoverageLevels[i]) summary.time_to_coverage_s[i] = t;
+  }
+
   /// The robot's transmissions since the last tick go on the link (the ledger counts them).
   void send_outbox() {
     for (const auto& m : robot.take_outbox()) ledger.record(method, m.bytes, m.t);
@@ -194,6 +217,7 @@ struct Explorer::State {
     m.global_frontier_cells = last_plan.global_frontier_cells;
     m.frontiers_given_up = last_plan.frontiers_given_up;
     m.global_frontier = last_plan.global_frontier;
+    m.coverage = summary.coverage_end;
     last_metrics_t = t;
     if (recorder) recorder->metrics(m);
     if (progress && *progress) (*progress)(Progress{t, cfg.duration_s, m.entropy_nats, m.explored_m3, m.bytes_sent});
@@ -301,6 +325,7 @@ struct Explorer::State {
         },
         [&] { robot.insert(scan); });
     send_outbox();
+    update_coverage();
     ++summary.frames;
 
     if (recorder)

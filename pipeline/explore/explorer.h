@@ -68,6 +68,10 @@ struct ExplorerConfig {
   AfterComplete after_complete = AfterComplete::Stop;
   /// Return: the run ends once the vehicle is within this distance of the start, at rest.
   double home_radius_m = 1.0;
+  /// Coverage ground truth: the world's free space reachable from the start inside the bounds (a
+  /// flood fill at the evaluation resolution, pipeline/sim/reachable.h, cached in
+  /// sim::default_cache_dir()), for metrics.csv's coverage and the summary's time to 50/80/90/95/99 %.
+  bool reachable_coverage = true;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;

@@ -1,5 +1,7 @@
 #include "pipeline/explore/run_recorder.h"
 
+#include <cmath>
+
 #include <filesystem>
 #include <stdexcept>
 
@@ -28,11 +30,21 @@ nlohmann::json to_json(const RunSummary& s) {
                         {"frames_dropped", s.frames_dropped},
                         {"stopped_early", s.stopped_early},
                         {"complete_t_s", s.complete_t_s},
+                        {"reachable_m3", s.reachable_m3},
+                        {"coverage_end", s.coverage_end},
+                        {"time_to_coverage_s", s.time_to_coverage_json()},
                         {"after_complete", s.after_complete},
                         {"returned_home", s.returned_home},
                         {"wall_s", s.wall_s},
                         {"backend", s.backend},
                         {"stage_profile", s.stage_profile}};
+}
+
+nlohmann::json RunSummary::time_to_coverage_json() const {
+  nlohmann::json j = nlohmann::json::object();
+  for (std::size_t i = 0; i < time_to_coverage_s.size(); ++i)
+    j[std::to_string(static_cast<int>(std::lround(100.0 * kCoverageLevels[i])))] = time_to_coverage_s[i];
+  return j;
 }
 
 namespace {
@@ -55,7 +67,7 @@ RunRecorder::RunRecorder(const std::string& out_dir) : dir_(out_dir) {
   plans_ << "t,x,y,z,yaw,speed_mps,candidates,feasible,chosen_library,chosen_index,v_x,v_z,omega,information_nats,"
             "frontier_reward_m,objective,start_frontier_distance_m,global_frontier\n";
   metrics_ << "t,entropy_nats,explored_m3,bytes_sent,bytes_raw,keyframes,components,frontier_cells,global_frontier_cells,"
-              "frontiers_given_up,global_frontier\n";
+              "frontiers_given_up,global_frontier,coverage\n";
 }
 
 void RunRecorder::trajectory(const TrajectorySample& s) {
@@ -66,7 +78,7 @@ void RunRecorder::trajectory(const TrajectorySample& s) {
 void RunRecorder::metrics(const MetricsSample& s) {
   metrics_ << s.t << ',' << s.entropy_nats << ',' << s.explored_m3 << ',' << s.bytes_sent << ',' << s.bytes_raw << ','
            << s.keyframes << ',' << s.components << ',' << s.frontier_cells << ',' << s.global_frontier_cells << ','
-           << s.frontiers_given_up << ',' << s.global_frontier << '\n';
+           << s.frontiers_given_up << ',' << s.global_frontier << ',' << s.coverage << '\n';
   metrics_.flush();
   trajectory_.flush();
   plans_.flush();

@@ -3,12 +3,14 @@
 // report.py): names and leading columns are fixed.
 //
 //   trajectory.csv  t, x, y, z, yaw (world frame), then vx, vy, vz, clearance_m; every sensor tick (10 Hz)
-//   metrics.csv     t, entropy_nats, explored_m3, bytes_sent, then bytes_raw, keyframes, components; 1 Hz
+//   metrics.csv     t, entropy_nats, explored_m3, bytes_sent, then bytes_raw, keyframes, components,
+//                   the frontier counts and the coverage of the reachable volume; 1 Hz
 //   plans.csv       one row per planning round: start state, feasible candidates, the chosen action
 //                   and its I, V and objective, d(x) at the start (for debugging the planner)
 //   summary.json    mode, duration_s, bytes_sent, entropy_start_nats, entropy_end_nats, collisions,
 //                   min_clearance_m, and more (see RunSummary)
 
+#include <array>
 #include <cstdint>
 #include <fstream>
 #include <string>
@@ -39,6 +41,8 @@ struct MetricsSample {
   std::uint64_t global_frontier_cells = 0;
   std::uint64_t frontiers_given_up = 0;
   int global_frontier = 0;
+  /// Known share of the reachable free space (ground truth, pipeline/sim/reachable.h); -1: not measured.
+  double coverage = -1.0;
 };
 
 /// One planning round (planner::PlanResult, condensed). chosen_* are -1 / 0 when the planner stopped.
@@ -80,6 +84,12 @@ struct RunSummary {
   std::uint64_t frames_dropped = 0;   ///< real-time mode: frames dropped because mapping overran
   bool stopped_early = false;         ///< the run ended before duration_s because the vehicle was stuck
   double complete_t_s = -1.0;         ///< when the onboard module reported the exploration complete; -1: never
+  double reachable_m3 = 0.0;          ///< ground truth: the free space reachable from the start inside the bounds (0: not measured)
+  double coverage_end = -1.0;         ///< known share of it at the end (-1: not measured)
+  /// First time the coverage reached each share of kCoverageLevels (-1: not reached).
+  static constexpr double kCoverageLevels[] = {0.5, 0.8, 0.9, 0.95, 0.99};
+  std::array<double, 5> time_to_coverage_s{-1.0, -1.0, -1.0, -1.0, -1.0};
+  nlohmann::json time_to_coverage_json() const;  ///< {"50": t, "80": t, ...}
   std::string after_complete;         ///< what the run did then: stop, return or continue
   bool returned_home = false;         ///< after_complete = return: the vehicle reached its start again
   double wall_s = 0.0;
