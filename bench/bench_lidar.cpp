@@ -1,9 +1,11 @@
 // Simulated LiDAR: one VLP-16-like scan (16 x 1800 = 28.8k rays) from a start pose of the built-in
-// cave and of the SubT cave (skipped if ../shared/data is absent). The baseline is plain single-ray
+// cave, of the 1 km procedural mine and of the SubT cave (skipped if ../shared/data is absent). The baseline is plain single-ray
 // Embree (rtcIntersect1) on one thread in scan order; beside it, on identical rays, the
 // rtcIntersect16 packets (rays grouped into 16-azimuth tiles of one ring, Lidar::trace_order) and
 // both spread over 2 threads of the budget, and the full scan as the simulator runs it (packets,
-// 2 threads, plus noise and frame assembly). Setup (mesh, BVH) is excluded from timing.
+// 2 threads, plus noise and frame assembly). Setup (mesh, BVH) is excluded from timing. Also the
+// world set-up itself, the procedural cave as the baseline of the procedural mine: generating the
+// mesh, and building the Embree scene (BVH) over it.
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
@@ -13,6 +15,8 @@
 #include <vector>
 
 #include "pipeline/sim/lidar.h"
+#include "pipeline/sim/procedural_cave.h"
+#include "pipeline/sim/procedural_mine.h"
 #include "pipeline/sim/world.h"
 
 namespace {
@@ -90,12 +94,42 @@ void BM_Scan(benchmark::State& state, const std::string& world, int threads) {
                                                 benchmark::Counter::kIsRate);
 }
 
+/// Mesh generation of a procedural world from seed 1 ("cave" or "mine"), start poses included.
+void BM_Generate(benchmark::State& state, const std::string& world) {
+  std::size_t triangles = 0;
+  for (auto _ : state) {
+    const sim::TriangleMesh m = world == "mine" ? sim::generate_mine().mesh : sim::generate_cave().mesh;
+    triangles = m.num_triangles();
+    benchmark::DoNotOptimize(m.vertices.data());
+  }
+  state.counters["triangles"] = static_cast<double>(triangles);
+}
+
+/// The Embree scene (BVH) over a world's mesh, as the simulator builds it once per run.
+void BM_SceneBuild(benchmark::State& state, const std::string& world) {
+  const Scene* s = scene(world);
+  for (auto _ : state) {
+    const sim::RayCaster caster(s->world.mesh);
+    benchmark::DoNotOptimize(&caster);
+  }
+  state.counters["triangles/s"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * static_cast<double>(s->world.mesh.num_triangles()), benchmark::Counter::kIsRate);
+}
+
 using sim::TraceMode;
 BENCHMARK_CAPTURE(BM_Cast, cave_single_1thread_baseline, "cave", TraceMode::Single, 1, false)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Cast, cave_packet16_1thread, "cave", TraceMode::Packet16, 1, true)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Cast, cave_single_2threads, "cave", TraceMode::Single, 2, false)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Cast, cave_packet16_2threads, "cave", TraceMode::Packet16, 2, true)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Scan, cave_full_scan_2threads, "cave", 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Cast, mine_single_1thread_baseline, "mine", TraceMode::Single, 1, false)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Cast, mine_packet16_1thread, "mine", TraceMode::Packet16, 1, true)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Cast, mine_packet16_2threads, "mine", TraceMode::Packet16, 2, true)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Scan, mine_full_scan_2threads, "mine", 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Generate, cave_baseline, "cave")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Generate, mine, "mine")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_SceneBuild, cave_baseline, "cave")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_SceneBuild, mine, "mine")->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Cast, subt_single_1thread_baseline, "subt", TraceMode::Single, 1, false)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Cast, subt_packet16_1thread, "subt", TraceMode::Packet16, 1, true)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Cast, subt_single_2threads, "subt", TraceMode::Single, 2, false)->Unit(benchmark::kMillisecond)->UseRealTime();

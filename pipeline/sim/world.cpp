@@ -1,6 +1,7 @@
 #include "pipeline/sim/world.h"
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <stdexcept>
@@ -8,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/sim/procedural_cave.h"
+#include "pipeline/sim/procedural_mine.h"
 
 namespace gmmx::sim {
 namespace {
@@ -38,6 +40,26 @@ World cave(std::uint64_t seed) {
   w.bounds = c.bounds;
   for (std::size_t i = 0; i < c.layout.start_positions.size(); ++i)
     w.starts.push_back({"start" + std::to_string(i), c.layout.start_positions[i].cast<double>(), c.layout.start_yaw_rad[i]});
+  return w;
+}
+
+/// The procedural mine (procedural_mine.h) with its default config: the bounds are the mine's box,
+/// the starts its junction rooms on both levels.
+World mine(std::uint64_t seed) {
+  MineConfig cfg;
+  cfg.seed = seed;
+  ProceduralMine m = generate_mine(cfg);
+  World w;
+  w.name = "mine";
+  const Box b = m.bounds;
+  char size[96];
+  std::snprintf(size, sizeof size, "%.0f x %.0f x %.1f m", double(b.size().x()), double(b.size().y()), double(b.size().z()));
+  w.description = "procedural mine, seed " + std::to_string(seed) + ": " + size + ", " + std::to_string(cfg.levels) +
+                  " levels joined by ramps, 3-6 m tunnels, junctions, dead ends";
+  w.mesh = std::move(m.mesh);
+  w.bounds = b;
+  for (std::size_t i = 0; i < m.layout.start_positions.size(); ++i)
+    w.starts.push_back({m.layout.start_names[i], m.layout.start_positions[i].cast<double>(), m.layout.start_yaw_rad[i]});
   return w;
 }
 
@@ -133,6 +155,8 @@ std::optional<std::string> find_shared_data(const std::string& relative) {
 std::vector<WorldInfo> builtin_worlds() {
   std::vector<WorldInfo> out;
   out.push_back({"cave", "procedural cave (default): 30 x 40 x 6 m, seeded, closed mesh, 3 start poses", true, ""});
+  out.push_back({"mine", "procedural mine: 1 x 1 km, 2 levels joined by ramps, 3-6 m tunnels, seeded, closed mesh, 3 start poses",
+                 true, ""});
   out.push_back({"box-room", "closed 12 x 8 x 3 m room with a pillar (analytic checks)", true, ""});
   WorldInfo s{"subt", "DARPA SubT virtual cave from ../shared/data/subt-cave/cave_world.obj, 400 x 100 x 12 m", true, ""};
   if (!find_shared_data(kSubtFile)) {
@@ -148,6 +172,7 @@ std::vector<WorldInfo> builtin_worlds() {
 
 World load_world(const std::string& name, std::uint64_t seed) {
   if (name == "cave") return cave(seed);
+  if (name == "mine") return mine(seed);
   if (name == "box-room") return box_room();
   if (name == "subt" || name == "subt-west") {
     const auto p = find_shared_data(kSubtFile);
@@ -158,7 +183,7 @@ World load_world(const std::string& name, std::uint64_t seed) {
   }
   std::error_code ec;
   if (!std::filesystem::is_regular_file(name, ec))
-    throw std::invalid_argument("unknown world '" + name + "': not a built-in (cave, box-room, subt, subt-west) nor a mesh file");
+    throw std::invalid_argument("unknown world '" + name + "': not a built-in (cave, mine, box-room, subt, subt-west) nor a mesh file");
   World w;
   w.name = name;
   w.description = "mesh file " + name;

@@ -5,6 +5,9 @@
 // Built-in worlds (`gmmx worlds` lists them):
 //  - "cave" (default): the procedural cave (pipeline/sim/procedural_cave.h), 30 x 40 x 6 m like the
 //    paper's, generated at start-up from the seed; closed mesh; 3 start poses.
+//  - "mine": the procedural mine (pipeline/sim/procedural_mine.h), about 1 x 1 km with two levels
+//    joined by ramps, generated at start-up from the seed; closed mesh; bounds are the mine's box;
+//    3 start poses in junction rooms (level 0 centre, level 1 centre, level 0 south-west).
 //  - "box-room": a closed 12 x 8 x 3 m room with a 1 m square pillar: analytic geometry for checks.
 //  - "subt": the DARPA SubT virtual cave, ../shared/data/subt-cave/cave_world.obj (looked up under
 //    $GMMX_DATA_DIR, then ../shared/data and ../../shared/data from the working directory); bounds
@@ -55,7 +58,7 @@ std::vector<WorldInfo> builtin_worlds();
 /// Path of ../shared/data/<relative> by the lookup described above, or nullopt.
 std::optional<std::string> find_shared_data(const std::string& relative);
 
-/// A built-in world by name or a mesh file by path. `seed` selects the procedural cave. Throws
+/// A built-in world by name or a mesh file by path. `seed` selects the procedural cave or mine. Throws
 /// io::FormatError for a malformed file, std::invalid_argument for an unknown name or absent data.
 World load_world(const std::string& name_or_path, std::uint64_t seed = 1);
 
