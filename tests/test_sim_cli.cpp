@@ -33,7 +33,7 @@ TEST(SimCli, ScanOfTheBoxRoomLiesOnItsWalls) {
 TEST(SimCli, WorldsListsTheBuiltinsAndErrorsAreClear) {
   std::string text;
   ASSERT_EQ(test::run_command(std::string(GMMX_CLI) + " worlds 2>&1", &text), 0) << text;
-  for (const char* w : {"cave:", "box-room:", "subt:", "start 0"}) EXPECT_NE(text.find(w), std::string::npos) << text;
+  for (const char* w : {"cave:", "mine:", "box-room:", "subt:", "start 0"}) EXPECT_NE(text.find(w), std::string::npos) << text;
   EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " sim --world nowhere --out /tmp/x.pcd 2>&1", &text), 0);
   EXPECT_NE(text.find("unknown world 'nowhere'"), std::string::npos) << text;
   EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " sim --world box-room --pose 1,2 --out /tmp/x.pcd 2>&1", &text), 0);

@@ -50,9 +50,9 @@ const Command kSim{
     "sim", "simulate one LiDAR scan in a world and write it to a .pcd/.ply/.xyz/.bin file",
     [](CLI::App& sub, const Globals& globals) -> std::function<int()> {
       auto a = std::make_shared<SimArgs>();
-      sub.add_option("--world", a->world, "built-in world (cave, box-room, subt; see `gmmx worlds`) or a .obj/.ply mesh")
+      sub.add_option("--world", a->world, "built-in world (cave, mine, box-room, subt, subt-west; see `gmmx worlds`) or a .obj/.ply mesh")
           ->capture_default_str();
-      sub.add_option("--seed", a->seed, "procedural cave seed")->capture_default_str();
+      sub.add_option("--seed", a->seed, "procedural cave and mine seed")->capture_default_str();
       sub.add_option("--pose", a->pose, "sensor pose x,y,z,yaw_deg in the world frame (default: the world's --start)");
       sub.add_option("--start", a->start, "index of the world's declared start pose")->capture_default_str();
       sub.add_option("--out", a->out, "output point cloud (.pcd, .ply, .xyz, .bin, optionally .bz2)")->required();
@@ -121,7 +121,7 @@ const Command kSim{
 const Command kWorlds{"worlds", "list the built-in simulation worlds (size, bounds, start poses)",
                       [](CLI::App& sub, const Globals&) -> std::function<int()> {
                         auto seed = std::make_shared<std::uint64_t>(1);
-                        sub.add_option("--seed", *seed, "procedural cave seed")->capture_default_str();
+                        sub.add_option("--seed", *seed, "procedural cave and mine seed")->capture_default_str();
                         return [seed] {
                           for (const auto& info : sim::builtin_worlds()) {
                             std::printf("%s: %s\n", info.name.c_str(), info.description.c_str());
