@@ -142,6 +142,8 @@ struct Explorer::State {
     summary.mode = to_string(cfg.onboard.mode);
     summary.world = world.name;
     summary.seed = cfg.seed;
+    summary.start = cfg.start_index;
+    summary.start_name = start.name;
     summary.entropy_start_nats = entropy.entropy_nats();
     summary.min_clearance_m = kClearanceQueryRadiusM;
     summary.backend = runtime.describe();

@@ -72,6 +72,8 @@ struct ExplorerConfig {
   /// flood fill at the evaluation resolution, pipeline/sim/reachable.h, cached in
   /// sim::default_cache_dir()), for metrics.csv's coverage and the summary's time to 50/80/90/95/99 %.
   bool reachable_coverage = true;
+  /// Index of the world's declared start pose used (recorded in summary.json; -1: a custom pose).
+  int start_index = -1;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;

@@ -12,6 +12,7 @@ nlohmann::json to_json(const RunSummary& s) {
                         {"world", s.world},
                         {"seed", s.seed},
                         {"start", s.start},
+                        {"start_name", s.start_name},
                         {"duration_s", s.duration_s},
                         {"bytes_sent", s.bytes_sent},
                         {"bytes_raw", s.bytes_raw},

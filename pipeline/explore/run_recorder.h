@@ -65,7 +65,8 @@ struct RunSummary {
   std::string mode;
   std::string world;
   std::uint64_t seed = 0;
-  int start = -1;
+  int start = -1;               ///< index of the world's start pose (-1: a custom pose)
+  std::string start_name;
   double duration_s = 0.0;
   std::uint64_t bytes_sent = 0;
   std::uint64_t bytes_raw = 0;

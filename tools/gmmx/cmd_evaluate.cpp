@@ -35,6 +35,7 @@ struct EvaluateArgs {
   int jobs = 0;
   std::uint64_t seed = 1;
   bool skip_auc = false;
+  std::string after_complete = "continue";
 };
 
 std::string self_exe() {
@@ -72,6 +73,11 @@ const Command kEvaluate{
       sub.add_option("--jobs", args->jobs, "trials run at once (default: thread budget / threads per trial)");
       sub.add_option("--seed", args->seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();
       sub.add_flag("--skip-auc", args->skip_auc, "skip the windowed vs windowless AUC study");
+      sub.add_option("--after-complete", args->after_complete,
+                     "what a trial does once its exploration is complete (continue: every trial runs for --duration, "
+                     "so entropy and bytes compare at the same time)")
+          ->check(CLI::IsMember({"stop", "return", "continue"}))
+          ->capture_default_str();
       return [args, &globals] {
         namespace fs = std::filesystem;
         rt::Runtime runtime(globals.runtime_options());
@@ -111,6 +117,7 @@ const Command kEvaluate{
                         "explore", "--world", args->world, "--mode", m, "--start", std::to_string(k),
                         "--seed", std::to_string(args->seed + static_cast<std::uint64_t>(i)),
                         "--duration", std::to_string(args->duration_s), "--out", dir, "--no-plots",
+                        "--after-complete", args->after_complete,
                         "--cloud-points", "0"};
               queue.push_back(std::move(t));
             }

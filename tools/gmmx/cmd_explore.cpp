@@ -173,6 +173,7 @@ const Command kExplore{
                                         std::to_string(world.starts.size()) + " start poses");
           start = world.starts[static_cast<std::size_t>(args->start)];
         }
+        const int start_index = args->start_pose.empty() ? args->start : -1;
         explore::ExplorerConfig config;
         config.onboard.mode = onboard::parse_mode(args->mode);
         config.duration_s = args->duration_s;
@@ -183,6 +184,7 @@ const Command kExplore{
         pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
         if (!args->bounds.empty()) config.bounds = explore::parse_bounds(args->bounds);
         config.after_complete = explore::parse_after_complete(args->after_complete);
+        config.start_index = start_index;
 
         explore::Explorer explorer(runtime, world, start, config);
         RunRecorder recorder(args->out);

@@ -142,6 +142,51 @@ def main(argv):
             lines.append(f"MCG's entropy reduction is {100.0 * reductions['mcg'] / reductions['og']:.1f}% of OG's.")
         lines.append("")
 
+    # Coverage of the reachable free space (ground truth flood fill): time to each share, per start.
+    levels = ["50", "80", "90", "95", "99"]
+    have_cov = [t for t in trials if t["summary"].get("reachable_m3", 0) > 0]
+    if have_cov:
+        lines += ["## Coverage of the reachable volume", "",
+                  "Time (s, mean +- std over trials) until the known share of the free space reachable from the start "
+                  "(a flood fill of the world inside the bounds at 0.2 m) reaches each level; n/r: not reached by every trial.", "",
+                  "| start | method | reachable m3 | " + " | ".join(f"{l}%" for l in levels) + " | complete s |",
+                  "|---|---|---|" + "---|" * len(levels) + "---|"]
+        starts = sorted({int(t["summary"].get("start", -1)) for t in have_cov})
+        for k in starts:
+            for m in modes:
+                ts = [t for t in have_cov if int(t["summary"].get("start", -1)) == k and t["summary"]["mode"] == m]
+                if not ts:
+                    continue
+                cells = []
+                for l in levels:
+                    vals = [t["summary"]["time_to_coverage_s"].get(l, -1) for t in ts]
+                    if any(v < 0 for v in vals):
+                        cells.append("n/r")
+                    else:
+                        a, b = mean_std(vals)
+                        cells.append(f"{a:.0f} +- {b:.0f}")
+                comp = [t["summary"].get("complete_t_s", -1) for t in ts]
+                comp_s = "n/r" if any(c < 0 for c in comp) else "%.0f" % mean_std(comp)[0]
+                reach = mean_std([t["summary"]["reachable_m3"] for t in ts])[0]
+                lines.append(f"| {k} | {m.upper()} | {reach:.0f} | " + " | ".join(cells) + f" | {comp_s} |")
+        lines.append("")
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for m in modes:
+            ts = [t for t in have_cov if t["summary"]["mode"] == m and "coverage" in t["metrics"]]
+            if not ts:
+                continue
+            horizon = min(t["metrics"]["t"][-1] for t in ts)
+            grid = [horizon * i / 200.0 for i in range(201)]
+            mu = [mean_std([interp(t["metrics"]["t"], t["metrics"]["coverage"], g) for t in ts])[0] for g in grid]
+            ax.plot(grid, [100.0 * v for v in mu], label=m.upper())
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("reachable volume known (%)")
+        ax.set_title("Coverage of the reachable volume, mean over trials")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        save(fig, plots, "coverage")
+        lines += ["![coverage](plots/coverage.png)", ""]
+
     # Entropy mean +- std over time per method.
     fig, ax = plt.subplots(figsize=(6, 4))
     fig2, ax2 = plt.subplots(figsize=(6, 4))
