@@ -721,9 +721,11 @@ ProceduralMine generate_mine(const MineConfig& cfg) {
         placed = true;
       }
       if (!placed)
-        throw std::runtime_error("generate_mine: no lattice edge is long enough for a ramp of grade " +
-                                 std::to_string(cfg.max_ramp_grade) + " between levels " + std::to_string(gap) +
-                                 " and " + std::to_string(gap + 1) + "; raise node_spacing_m or max_ramp_grade");
+        throw std::runtime_error("generate_mine: no lattice edge for ramp " + std::to_string(r) + " between levels " +
+                                 std::to_string(gap) + " and " + std::to_string(gap + 1) + " (long enough for grade " +
+                                 std::to_string(cfg.max_ramp_grade) +
+                                 ", between nodes no other ramp uses, leaving the lattice connected); raise "
+                                 "node_spacing_m or max_ramp_grade, or lower ramps_per_gap");
     }
   auto is_ramp_edge = [&](const LatticeEdge& e) {
     for (const auto& [a, b] : ramp_edges)
