@@ -2,6 +2,7 @@
 // (simulated LiDAR scans in box-room and the procedural cave): the same log-odds in every cell, the
 // same known cells, and the same fixed-point entropy sum; bounds of 5e9 cells (a 1 km mine's) cost
 // only the observed blocks; region coverage against a brute-force count; the memory cap; bad input.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -148,8 +149,17 @@ TEST(EntropyGridSparse, MineSizedBoundsCostOnlyTheObservedBlocks) {
   }
   EXPECT_EQ(eg.entropy_nats(), eg.recompute_entropy_nats());
   // The same cells as over small bounds, but for the float rounding of a farther frame origin
-  // (cells whose ray crosses a cell face within float rounding of it).
-  EXPECT_NEAR(static_cast<double>(eg.known_cells()), static_cast<double>(ref.known_cells()), 1e-3 * static_cast<double>(ref.known_cells()));
+  // (rays through a cell face, edge or corner within float rounding of it).
+  const rt::CellBox box{ref.origin_key(), ref.origin_key() + ref.spec().dims};
+  const DenseCells a = eg.dense(box), b = ref.dense(box);
+  ASSERT_EQ(a.observed.size(), b.observed.size());
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < a.observed.size(); ++i) {
+    differ += (a.observed[i] != b.observed[i] || (a.observed[i] && a.log_odds[i] != b.log_odds[i])) ? 1 : 0;
+  }
+  RecordProperty("cells_differing_from_small_bounds", static_cast<int>(differ));
+  EXPECT_LE(static_cast<double>(differ), 1e-3 * static_cast<double>(ref.known_cells()));
+  EXPECT_EQ(eg.known_cells(), static_cast<std::size_t>(std::count(a.observed.begin(), a.observed.end(), 1)));
   EXPECT_NEAR(eg.max_entropy_nats() - eg.entropy_nats(), ref.max_entropy_nats() - ref.entropy_nats(),
               1e-3 * (ref.max_entropy_nats() - ref.entropy_nats()));
   // Memory: the blocks the scans touched (a few MB), nothing for the rest of the box.
