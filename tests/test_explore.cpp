@@ -13,13 +13,6 @@
 namespace gmmx {
 namespace {
 
-rt::RuntimeOptions cpu(int threads) {
-  rt::RuntimeOptions o;
-  o.backend = rt::BackendChoice::Cpu;
-  o.threads = threads;
-  return o;
-}
-
 struct ExploreRun {
   RunSummary summary;
   std::vector<TrajectorySample> trajectory;
@@ -29,7 +22,7 @@ struct ExploreRun {
 /// Runs the explorer step by step, keeping every trajectory and metrics row in memory too.
 ExploreRun run_explorer(explore::MapMode mode, double duration_s, int threads, std::uint64_t seed = 1) {
   static const sim::World world = sim::load_world("cave", 1);
-  rt::Runtime runtime(cpu(threads));
+  rt::Runtime runtime(test::cpu_options(threads));
   explore::ExplorerConfig config;
   config.onboard.mode = mode;
   config.duration_s = duration_s;
@@ -141,7 +134,7 @@ TEST(Explore, SameSeedSameTrajectoryWhateverTheThreadCount) {
 
 TEST(Explore, RejectsBadConfigurationAndStarts) {
   const sim::World world = sim::load_world("cave", 1);
-  rt::Runtime runtime(cpu(1));
+  rt::Runtime runtime(test::cpu_options(1));
   explore::ExplorerConfig config;
   config.duration_s = -1.0;
   EXPECT_THROW(explore::Explorer(runtime, world, world.starts.front(), config), std::invalid_argument);
@@ -155,7 +148,7 @@ TEST(Explore, RejectsBadConfigurationAndStarts) {
 
 TEST(Explore, RealTimeModeRunsMappingAndPlanningConcurrently) {
   const sim::World world = sim::load_world("cave", 1);
-  rt::Runtime runtime(cpu(2));
+  rt::Runtime runtime(test::cpu_options(2));
   explore::ExplorerConfig config;
   config.duration_s = 3.0;
   explore::Explorer explorer(runtime, world, world.starts.front(), config);

@@ -14,13 +14,6 @@
 namespace gmmx {
 namespace {
 
-rt::RuntimeOptions cpu(int threads) {
-  rt::RuntimeOptions o;
-  o.backend = rt::BackendChoice::Cpu;
-  o.threads = threads;
-  return o;
-}
-
 struct PlanEvent {
   planner::State state;
   planner::PlanResult result;
@@ -39,7 +32,7 @@ struct Recording {
 /// A short harness run in the cave that records every frame and planning round in order.
 Recording record_run(onboard::MapMode mode, double duration_s) {
   static const sim::World world = sim::load_world("cave", 1);
-  rt::Runtime runtime(cpu(2));
+  rt::Runtime runtime(test::cpu_options(2));
   explore::ExplorerConfig config;
   config.onboard.mode = mode;
   config.duration_s = duration_s;
@@ -76,7 +69,7 @@ class OnboardReplay : public ::testing::TestWithParam<onboard::MapMode> {};
 
 TEST_P(OnboardReplay, RecordedFramesGiveTheHarnesssKeyframesMessagesAndPlans) {
   const Recording rec = record_run(GetParam(), 25.0);
-  rt::Runtime runtime(cpu(1));  // another thread count: step mode does not depend on it
+  rt::Runtime runtime(test::cpu_options(1));  // another thread count: step mode does not depend on it
   const Frame* first = nullptr;
   for (const Event& e : rec.events)
     if ((first = std::get_if<Frame>(&e))) break;
@@ -124,7 +117,7 @@ onboard::OnboardConfig small_config() {
 }
 
 TEST(Onboard, RefusesBadConfigurationsAndInputs) {
-  rt::Runtime runtime(cpu(1));
+  rt::Runtime runtime(test::cpu_options(1));
   auto refuses = [&](auto edit) {
     onboard::OnboardConfig c = small_config();
     edit(c);
@@ -153,7 +146,7 @@ TEST(Onboard, RefusesBadConfigurationsAndInputs) {
 }
 
 TEST(Onboard, SplitsOnceAndItsRaysFollowTheGmmSplit) {
-  rt::Runtime runtime(cpu(2));
+  rt::Runtime runtime(test::cpu_options(2));
   onboard::Onboard robot(runtime, small_config(), Eigen::Vector3d::Zero());
   Frame f;
   f.T_W_S.translation() = Eigen::Vector3d(0.5, -0.25, 0.1);
@@ -194,7 +187,7 @@ TEST(Explore, ParseBoundsRefusesBadValues) {
 
 TEST(Explore, BoundsAreTheGeofenceOfFrontiersAndPaths) {
   const sim::World world = sim::load_world("box-room", 1);
-  rt::Runtime runtime(cpu(2));
+  rt::Runtime runtime(test::cpu_options(2));
   explore::ExplorerConfig config;
   config.duration_s = 40.0;
   config.after_complete = explore::AfterComplete::Continue;
@@ -224,7 +217,7 @@ TEST(Explore, BoundsAreTheGeofenceOfFrontiersAndPaths) {
 TEST(Explore, CompletionStopsTheRunOrFliesHome) {
   const sim::World world = sim::load_world("box-room", 1);
   const sim::StartPose& start = world.starts.front();
-  rt::Runtime runtime(cpu(2));
+  rt::Runtime runtime(test::cpu_options(2));
   explore::ExplorerConfig config;
   config.duration_s = 400.0;
   explore::Explorer stop(runtime, world, start, config);

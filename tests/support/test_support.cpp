@@ -33,6 +33,13 @@ std::vector<BackendCase> backend_cases() {
 
 std::string backend_case_name(const ::testing::TestParamInfo<BackendCase>& info) { return info.param.name; }
 
+rt::RuntimeOptions cpu_options(int threads) {
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  o.threads = threads;
+  return o;
+}
+
 std::optional<std::string> shared_data(const std::string& relative) {
   const std::filesystem::path p = std::filesystem::path(GMMX_SHARED_DATA_DIR) / relative;
   std::error_code ec;

@@ -27,6 +27,9 @@ std::string backend_case_name(const ::testing::TestParamInfo<BackendCase>& info)
 
 inline void PrintTo(const BackendCase& c, std::ostream* os) { *os << c.name; }
 
+/// The CPU backend with a thread budget of `threads` (for tests that compare thread counts).
+rt::RuntimeOptions cpu_options(int threads);
+
 /// Absolute path of ../shared/data/<relative> if it exists, else nullopt.
 std::optional<std::string> shared_data(const std::string& relative);
 

@@ -97,6 +97,19 @@ def save(fig, plots, name):
     plt.close(fig)
 
 
+def plot_mean_std(axis, trials, key, label, scale=1.0):
+    """Mean +- std over trials of a metrics column against time, up to the shortest trial's end."""
+    horizon = min(t["metrics"]["t"][-1] for t in trials)
+    grid = [horizon * i / 200.0 for i in range(201)]
+    mu, sd = [], []
+    for g in grid:
+        a, b = mean_std([scale * interp(t["metrics"]["t"], t["metrics"][key], g) for t in trials])
+        mu.append(a)
+        sd.append(b)
+    axis.plot(grid, mu, label=label)
+    axis.fill_between(grid, [a - b for a, b in zip(mu, sd)], [a + b for a, b in zip(mu, sd)], alpha=0.25)
+
+
 def main(argv):
     if len(argv) != 2:
         raise SystemExit(__doc__)
@@ -173,15 +186,11 @@ def main(argv):
         fig, ax = plt.subplots(figsize=(6, 4))
         for m in modes:
             ts = [t for t in have_cov if t["summary"]["mode"] == m and "coverage" in t["metrics"]]
-            if not ts:
-                continue
-            horizon = min(t["metrics"]["t"][-1] for t in ts)
-            grid = [horizon * i / 200.0 for i in range(201)]
-            mu = [mean_std([interp(t["metrics"]["t"], t["metrics"]["coverage"], g) for t in ts])[0] for g in grid]
-            ax.plot(grid, [100.0 * v for v in mu], label=m.upper())
+            if ts:
+                plot_mean_std(ax, ts, "coverage", m.upper(), scale=100.0)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("reachable volume known (%)")
-        ax.set_title("Coverage of the reachable volume, mean over trials")
+        ax.set_title("Coverage of the reachable volume, mean +- std")
         ax.grid(True, alpha=0.3)
         ax.legend()
         save(fig, plots, "coverage")
@@ -191,18 +200,8 @@ def main(argv):
     fig, ax = plt.subplots(figsize=(6, 4))
     fig2, ax2 = plt.subplots(figsize=(6, 4))
     for m in modes:
-        ts = by_mode[m]
-        horizon = min(t["metrics"]["t"][-1] for t in ts)
-        grid = [horizon * i / 200.0 for i in range(201)]
         for key, axis in (("entropy_nats", ax), ("bytes_sent", ax2)):
-            mu, sd = [], []
-            for g in grid:
-                vals = [interp(t["metrics"]["t"], t["metrics"][key], g) for t in ts]
-                a, b = mean_std(vals)
-                mu.append(a)
-                sd.append(b)
-            axis.plot(grid, mu, label=m.upper())
-            axis.fill_between(grid, [a - b for a, b in zip(mu, sd)], [a + b for a, b in zip(mu, sd)], alpha=0.25)
+            plot_mean_std(axis, by_mode[m], key, m.upper())
     ax.set_xlabel("time (s)")
     ax.set_ylabel("map entropy (nats)")
     ax.set_title("Map entropy, mean +- std")
