@@ -1,13 +1,20 @@
 // The global frontier memory (pipeline/planner/frontier_memory.h): the coarse fold of the local grid,
-// the frontier set, the geodesic distance and the give-up rule against brute-force references, and
-// the planner following a remembered frontier once its local grid has none.
+// the frontier set, the geodesic distance and the give-up rule against brute-force references; the
+// sparse memory against the dense reference (tests/reference/frontier_memory_reference.h) over random
+// fold sequences with give-ups; its memory on kilometre bounds and its memory limit; and the planner
+// following a remembered frontier once its local grid has none.
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <set>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <Random123/philox.h>
 #include <gtest/gtest.h>
 
+#include "reference/frontier_memory_reference.h"
 #include "pipeline/planner/frontier_memory.h"
 #include "pipeline/planner/planner.h"
 #include "runtime/runtime.h"
@@ -33,6 +40,16 @@ TestGrid random_grid(std::uint32_t seed, const Eigen::Vector3f& origin) {
 }
 
 const Box kBounds{{-5.0f, -4.0f, -2.0f}, {5.0f, 4.0f, 2.4f}};
+
+/// The memory's states over its whole region as a dense vector (spec().linear() order).
+std::vector<std::uint8_t> dense_states(const FrontierMemory& m) {
+  const GridSpec& s = m.spec();
+  std::vector<std::uint8_t> out(s.cell_count());
+  for (int z = 0; z < s.dims.z(); ++z)
+    for (int y = 0; y < s.dims.y(); ++y)
+      for (int x = 0; x < s.dims.x(); ++x) out[s.linear(x, y, z)] = m.state_at({x, y, z});
+  return out;
+}
 
 /// The coarse state a fold of `g` gives coarse cell (x, y, z) of `spec`, by explicit containment:
 /// -1 when no observed local cell centre lies in it.
@@ -74,7 +91,7 @@ TEST(FrontierMemory, FoldMatchesBruteForceAndNewerObservationsOverwrite) {
         }
       }
   EXPECT_GT(known, 500u);
-  EXPECT_EQ(m.states(), expect);
+  EXPECT_EQ(dense_states(m), expect);
 
   // A second grid, overlapping the first: cells it observes take its classes, the rest keep theirs.
   const TestGrid b = random_grid(2, {-2.15f, -3.35f, -0.95f});
@@ -85,7 +102,7 @@ TEST(FrontierMemory, FoldMatchesBruteForceAndNewerObservationsOverwrite) {
         const int nb = brute_state(b, s, x, y, z);
         if (nb >= 0) expect[s.linear(x, y, z)] = static_cast<std::uint8_t>(nb);
       }
-  EXPECT_EQ(m.states(), expect);
+  EXPECT_EQ(dense_states(m), expect);
 }
 
 TEST(FrontierMemory, FrontiersAreFreeCellsWithAnUnknownFaceNeighbourBothInsideTheBounds) {
@@ -96,7 +113,7 @@ TEST(FrontierMemory, FrontiersAreFreeCellsWithAnUnknownFaceNeighbourBothInsideTh
   const TestGrid a = random_grid(3, {-4.5f, -3.5f, -1.5f});
   m.update(a.view(), kBounds);
   const GridSpec& s = m.spec();
-  const auto& st = m.states();
+  const auto st = dense_states(m);
   std::vector<std::size_t> expect;
   for (int z = 0; z < s.dims.z(); ++z)
     for (int y = 0; y < s.dims.y(); ++y)
@@ -122,7 +139,7 @@ bool passable(std::uint8_t s) { return s == FrontierMemory::kFree || s == Fronti
 /// Reference geodesic distance: Bellman-Ford relaxation to a fixed point over the same graph.
 std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor) {
   const GridSpec& s = m.spec();
-  const auto& st = m.states();
+  const auto st = dense_states(m);
   const std::size_t n = s.cell_count();
   auto wall = [&](int x, int y, int z) {
     for (int dz = -1; dz <= 1; ++dz)
@@ -168,6 +185,7 @@ TEST(FrontierMemory, GeodesicDistanceMatchesBruteForceRelaxation) {
     m.update(a.view(), kBounds);
     const GridSpec& s = m.spec();
     const std::vector<double> ref = brute_distance(m, factor);
+    const auto st = dense_states(m);
     std::vector<Eigen::Vector3f> queries;
     std::vector<double> expect;
     const double res = s.resolution_m;
@@ -181,7 +199,7 @@ TEST(FrontierMemory, GeodesicDistanceMatchesBruteForceRelaxation) {
       const Eigen::Vector3i c = s.cell_of(p);
       const std::size_t i = s.linear(c.x(), c.y(), c.z());
       double e = std::numeric_limits<double>::infinity();
-      if (passable(m.states()[i])) {
+      if (passable(st[i])) {
         e = ref[i];
       } else {  // the best passable 26-neighbour plus the step to it
         for (int dz = -1; dz <= 1; ++dz)
@@ -190,7 +208,7 @@ TEST(FrontierMemory, GeodesicDistanceMatchesBruteForceRelaxation) {
               const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
               if (order == 0 || !s.in_bounds(c.x() + dx, c.y() + dy, c.z() + dz)) continue;
               const std::size_t j = s.linear(c.x() + dx, c.y() + dy, c.z() + dz);
-              if (passable(m.states()[j])) e = std::min(e, ref[j] + step[order]);
+              if (passable(st[j])) e = std::min(e, ref[j] + step[order]);
             }
       }
       expect.push_back(e);
@@ -235,7 +253,8 @@ TEST(FrontierMemory, FrontiersTheVehicleStaysNearAreGivenUpAndDroppedFromTheLoca
   m.note_position(p);
   EXPECT_EQ(m.given_up_count(), near.size());
   EXPECT_EQ(m.frontier_count(), before - near.size());
-  for (std::size_t f : near) EXPECT_FALSE(std::binary_search(m.frontiers().begin(), m.frontiers().end(), f));
+  const std::vector<std::size_t> live = m.frontiers();
+  for (std::size_t f : near) EXPECT_FALSE(std::binary_search(live.begin(), live.end(), f));
   // A refold does not bring them back.
   m.update(a.view(), kBounds);
   EXPECT_EQ(m.frontier_count(), before - near.size());
@@ -302,8 +321,197 @@ TEST(FrontierMemory, RejectsBadConfigurationAndBounds) {
   FrontierMemory m;
   EXPECT_THROW(m.reset(Box{{0, 0, 0}, {0, 1, 1}}), std::invalid_argument);
   EXPECT_THROW(m.reset(Box{{0, 0, 0}, {std::numeric_limits<float>::infinity(), 1, 1}}), std::invalid_argument);
-  EXPECT_THROW(m.reset(Box{{0, 0, 0}, {1e4f, 1e4f, 1e4f}}), std::invalid_argument);
+  EXPECT_THROW(m.reset(Box{{0, 0, 0}, {1e6f, 1.0f, 1.0f}}), std::invalid_argument);  // > 2^20 cells along x
+  EXPECT_NO_THROW(m.reset(Box{{0, 0, 0}, {1e4f, 1e4f, 1e4f}}));  // 25000^3 cells, none stored
+  EXPECT_EQ(m.block_count(), 0u);
   EXPECT_TRUE(m.distance_at({{0, 0, 0}}).size() == 1 && std::isinf(m.distance_at({{0, 0, 0}})[0]));
+}
+
+/// A local grid of random classes with the unknown and occupied shares drawn per seed (unknown 10-50%,
+/// occupied 2-20%), so that some folds leave long passable stretches and others clutter.
+TestGrid random_mix(std::uint32_t seed, const Eigen::Vector3f& origin) {
+  TestGrid g({30, 25, 20}, origin, 0.2f);
+  const std::uint32_t unknown = 10 + philox_u32(seed, 1u << 30) % 41, occupied = 2 + philox_u32(seed, (1u << 30) + 1) % 19;
+  for (std::size_t i = 0; i < g.spec.cell_count(); ++i) {
+    const std::uint32_t u = philox_u32(seed, static_cast<std::uint32_t>(i)) % 100;
+    g.set(i, u < unknown ? CellClass::Unknown : u < 100 - occupied ? CellClass::Free : CellClass::Occupied);
+  }
+  return g;
+}
+
+float uniform(std::uint32_t seed, std::uint32_t i) { return static_cast<float>(philox_u32(seed, i) % 100000) / 100000.0f; }
+
+Eigen::Vector3f random_point(std::uint32_t seed, std::uint32_t i, const Box& box) {
+  const Eigen::Vector3f u(uniform(seed, 3 * i), uniform(seed, 3 * i + 1), uniform(seed, 3 * i + 2));
+  return box.min + box.size().cwiseProduct(u);
+}
+
+/// States, given-up flags, frontier sets and counts of the sparse memory and the dense reference.
+void expect_same(const FrontierMemory& m, const reference::DenseFrontierMemory& d, const std::string& where) {
+  const GridSpec& s = m.spec();
+  ASSERT_EQ(s.dims, d.spec().dims) << where;
+  ASSERT_EQ(s.origin, d.spec().origin) << where;
+  ASSERT_EQ(dense_states(m), d.states()) << where;
+  std::size_t given_up_differ = 0;
+  for (int z = 0; z < s.dims.z(); ++z)
+    for (int y = 0; y < s.dims.y(); ++y)
+      for (int x = 0; x < s.dims.x(); ++x)
+        given_up_differ += m.given_up_at({x, y, z}) != (d.given_up()[s.linear(x, y, z)] != 0);
+  EXPECT_EQ(given_up_differ, 0u) << where;
+  EXPECT_EQ(m.frontiers(), d.frontiers()) << where;
+  EXPECT_EQ(m.frontier_count(), d.frontier_count()) << where;
+  EXPECT_EQ(m.given_up_count(), d.given_up_count()) << where;
+}
+
+/// Exactly equal distances (+inf where the other is +inf).
+void expect_same_distances(const std::vector<float>& a, const std::vector<float>& b, const std::string& where) {
+  ASSERT_EQ(a.size(), b.size()) << where;
+  for (std::size_t q = 0; q < a.size(); ++q) EXPECT_EQ(a[q], b[q]) << where << " query " << q;
+}
+
+TEST(FrontierMemory, SparseMatchesTheDenseReferenceOverRandomFoldsWithGiveUps) {
+  struct Variant {
+    bool horizontal_only, in_margin;
+    double margin_z_m, wall_factor;
+  };
+  std::size_t given_up = 0, finite = 0, finite_home = 0;
+  std::uint32_t seed = 100;
+  for (const Variant v : {Variant{true, false, 0.0, 3.0}, Variant{false, false, 0.8, 1.0}, Variant{true, true, 0.4, 3.0}}) {
+    FrontierMemoryConfig cfg;
+    cfg.horizontal_only = v.horizontal_only;
+    cfg.frontiers_in_margin = v.in_margin;
+    cfg.margin_z_m = v.margin_z_m;
+    cfg.wall_cost_factor = v.wall_factor;
+    cfg.give_up_rounds = 2;
+    cfg.give_up_radius_m = 1.0;
+    cfg.stall_rounds = 3;
+    FrontierMemory m(cfg);
+    reference::DenseFrontierMemory d(cfg);
+    // The vehicle: a random walk inside the bounds.
+    Eigen::Vector3f p = 0.5f * (kBounds.min + kBounds.max);
+    const Box reach{kBounds.min - Eigen::Vector3f(3.0f, 3.0f, 2.0f), kBounds.max - Eigen::Vector3f(3.0f, 2.0f, 1.0f)};
+    for (int round = 0; round < 16; ++round) {
+      ++seed;
+      const std::string where = "variant " + std::to_string(seed / 100) + " round " + std::to_string(round);
+      const TestGrid g = random_mix(seed, random_point(seed, 1000, reach));  // partly outside the region at times
+      m.update(g.view(), kBounds);
+      d.update(g.view(), kBounds);
+      p = (p + 0.4f * (random_point(seed, 1001, Box{{-1, -1, -1}, {1, 1, 1}}))).cwiseMax(kBounds.min).cwiseMin(kBounds.max);
+      m.note_position(p);
+      d.note_position(p);
+      std::vector<Eigen::Vector3f> queries{p};
+      for (std::uint32_t q = 0; q < 40; ++q) queries.push_back(random_point(seed, 2000 + q, Box{kBounds.min - Eigen::Vector3f::Constant(2.5f), kBounds.max + Eigen::Vector3f::Constant(2.5f)}));
+      const std::vector<float> a = m.distance_at(queries), b = d.distance_at(queries);
+      expect_same_distances(a, b, where);
+      for (float x : a) finite += std::isfinite(x);
+      m.note_progress(a[0]);
+      d.note_progress(b[0]);
+      // Home: a goal in known or unknown space, inside or (every fifth round) outside the region.
+      const Eigen::Vector3f goal = round % 5 == 4 ? Eigen::Vector3f(50.0f, 0.0f, 0.0f) : random_point(seed, 3000, kBounds);
+      const std::vector<float> ha = m.distance_to(goal, queries), hb = d.distance_to(goal, queries);
+      expect_same_distances(ha, hb, where + " home");
+      for (float x : ha) finite_home += std::isfinite(x);
+      // The stall rule after a distance_to: it follows frontiers only.
+      m.note_progress(a[0]);
+      d.note_progress(b[0]);
+      std::vector<std::uint8_t> ma(g.spec.cell_count(), 1), mb = ma;
+      m.drop_given_up(g.spec, ma);
+      d.drop_given_up(g.spec, mb);
+      EXPECT_EQ(ma, mb) << where;
+      expect_same(m, d, where);
+      if (::testing::Test::HasFatalFailure()) return;
+    }
+    given_up += m.given_up_count();
+    seed = (seed / 100 + 1) * 100;
+  }
+  EXPECT_GT(given_up, 10u);
+  EXPECT_GT(finite, 200u);
+  EXPECT_GT(finite_home, 200u);
+}
+
+TEST(FrontierMemory, KilometreBoundsStoreOnlyTheObservedBlocks) {
+  const Box huge{{-1000.0f, -1000.0f, -50.0f}, {1000.0f, 1000.0f, 50.0f}};
+  FrontierMemory m;
+  const TestGrid a = random_grid(7, {-3.95f, -2.75f, -1.35f});
+  const TestGrid b = random_grid(8, {700.05f, -400.15f, 10.25f});
+  // Reference: the blocks of 8^3 coarse cells that hold an observed local cell centre.
+  std::set<std::array<int, 3>> blocks;
+  auto add_blocks = [&](const TestGrid& g) {
+    for (int z = 0; z < g.spec.dims.z(); ++z)
+      for (int y = 0; y < g.spec.dims.y(); ++y)
+        for (int x = 0; x < g.spec.dims.x(); ++x) {
+          if (!g.observed[g.spec.linear(x, y, z)]) continue;
+          const Eigen::Vector3i c = m.spec().cell_of(g.spec.center_of(x, y, z));
+          blocks.insert({c.x() >> 3, c.y() >> 3, c.z() >> 3});
+        }
+  };
+  m.update(a.view(), huge);
+  const GridSpec& s = m.spec();
+  ASSERT_EQ(s.dims, Eigen::Vector3i(5010, 5010, 250));  // 6.3e9 coarse cells
+  add_blocks(a);
+  EXPECT_EQ(m.block_count(), blocks.size());
+  const std::size_t bytes_a = m.memory_bytes(), blocks_a = blocks.size();
+  EXPECT_LT(bytes_a, std::size_t{4} << 20);
+  const std::size_t frontiers_a = m.frontier_count();
+  EXPECT_GT(frontiers_a, 50u);
+
+  m.update(b.view(), huge);
+  add_blocks(b);
+  EXPECT_EQ(m.block_count(), blocks.size());
+  // Memory per block stays what it was: it follows the folded blocks, not the bounds.
+  EXPECT_LT(static_cast<double>(m.memory_bytes()) / static_cast<double>(m.block_count()),
+            1.5 * static_cast<double>(bytes_a) / static_cast<double>(blocks_a));
+  EXPECT_GT(m.frontier_count(), frontiers_a);
+  // The fold of the far grid against brute-force containment, on sampled coarse cells around it.
+  const Eigen::Vector3i lo = s.cell_of(b.spec.origin), hi = s.cell_of(b.spec.max_corner());
+  int known = 0;
+  for (std::uint32_t k = 0; k < 300; ++k) {
+    const Eigen::Vector3i c = lo + Eigen::Vector3i(static_cast<int>(philox_u32(20, 3 * k) % static_cast<std::uint32_t>(hi.x() - lo.x() + 1)),
+                                                   static_cast<int>(philox_u32(20, 3 * k + 1) % static_cast<std::uint32_t>(hi.y() - lo.y() + 1)),
+                                                   static_cast<int>(philox_u32(20, 3 * k + 2) % static_cast<std::uint32_t>(hi.z() - lo.z() + 1)));
+    const int expect = brute_state(b, s, c.x(), c.y(), c.z());
+    EXPECT_EQ(static_cast<int>(m.state_at(c)), std::max(expect, 0)) << c.transpose();  // -1: Unknown (0)
+    known += expect >= 0;
+  }
+  EXPECT_GT(known, 100);
+  // Distances in both folded places; none across the unknown kilometre between them.
+  std::vector<Eigen::Vector3f> queries;
+  for (std::uint32_t q = 0; q < 20; ++q) {
+    queries.push_back(random_point(21, q, a.box()));
+    queries.push_back(random_point(22, q, b.box()));
+  }
+  const std::vector<float> d = m.distance_at(queries);
+  int finite_a = 0, finite_b = 0;
+  for (std::size_t q = 0; q < d.size(); ++q) {
+    if (!std::isfinite(d[q])) continue;
+    (q % 2 == 0 ? finite_a : finite_b) += 1;
+    EXPECT_LT(d[q], 20.0f);
+  }
+  EXPECT_GT(finite_a, 3);
+  EXPECT_GT(finite_b, 3);
+  const std::vector<float> home = m.distance_to(0.5f * (b.box().min + b.box().max), queries);
+  for (std::size_t q = 0; q < home.size(); q += 2) EXPECT_TRUE(std::isinf(home[q])) << "query " << q;
+}
+
+TEST(FrontierMemory, AMapBeyondTheMemoryLimitFailsClearlyAndLeavesTheMemoryAsItWas) {
+  FrontierMemoryConfig cfg;
+  cfg.memory_limit_bytes = 64 * 1024;  // a few blocks
+  FrontierMemory m(cfg);
+  const TestGrid a = random_grid(9, {-3.95f, -2.75f, -1.35f});
+  try {
+    m.update(a.view(), kBounds);
+    ADD_FAILURE() << "no std::length_error";
+  } catch (const std::length_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("FrontierMemory"), std::string::npos) << what;
+    EXPECT_NE(what.find("memory limit"), std::string::npos) << what;
+  }
+  EXPECT_LE(m.memory_bytes(), cfg.memory_limit_bytes);
+  EXPECT_EQ(m.frontier_count(), 0u);
+  const std::vector<std::uint8_t> st = dense_states(m);
+  EXPECT_TRUE(std::all_of(st.begin(), st.end(), [](std::uint8_t x) { return x == FrontierMemory::kUnknown; }));
+  cfg.memory_limit_bytes = 0;
+  EXPECT_THROW(FrontierMemory{cfg}, std::invalid_argument);
 }
 
 /// A T-junction: a known corridor along x (a dead end both ways) and a branch toward +y. An earlier

@@ -1,6 +1,7 @@
 #include "pipeline/planner/frontier_memory.h"
 
 #include <algorithm>
+#include <functional>
 #include <array>
 #include <cmath>
 #include <limits>
@@ -27,9 +28,30 @@ void FrontierMemoryConfig::validate() const {
   if (!(std::isfinite(wall_cost_factor) && wall_cost_factor >= 1.0)) fail("wall_cost_factor must be finite and >= 1");
   if (!(std::isfinite(margin_m) && margin_m >= 0.0 && margin_m <= 100.0)) fail("margin_m must be in [0, 100]");
   if (!(std::isfinite(margin_z_m) && margin_z_m >= 0.0 && margin_z_m <= 100.0)) fail("margin_z_m must be in [0, 100]");
+  if (memory_limit_bytes == 0) fail("memory_limit_bytes must be positive");
 }
 
-FrontierMemory::FrontierMemory(FrontierMemoryConfig config) : config_(config) { config_.validate(); }
+namespace {
+constexpr float kInf = std::numeric_limits<float>::infinity();
+bool passable(std::uint8_t s) { return s == FrontierMemory::kFree || s == FrontierMemory::kMixed; }
+}  // namespace
+
+FrontierMemory::Block FrontierMemory::empty_block() {
+  Block b;
+  b.state.fill(kUnknown);
+  b.flags.fill(0);
+  b.near_rounds.fill(0);
+  b.frontier_slot.fill(kNone);
+  b.dist.fill(kInf);
+  b.source.fill(0);
+  b.neighbour.fill(kNone);
+  return b;
+}
+
+FrontierMemory::FrontierMemory(FrontierMemoryConfig config) : config_(config), blocks_(1, empty_block()) {
+  config_.validate();
+  blocks_.set_memory_limit_bytes(config_.memory_limit_bytes);
+}
 
 void FrontierMemory::reset(const Box& bounds) {
   if (!bounds.min.allFinite() || !bounds.max.allFinite() || bounds.empty())
@@ -39,46 +61,155 @@ void FrontierMemory::reset(const Box& bounds) {
                                static_cast<float>(config_.margin_z_m));
   const Box region{bounds.min - margin, bounds.max + margin};
   const Eigen::Vector3f cells = (region.size() / res).array().ceil();
-  if ((cells.array() > 4096.0f).any() || cells.prod() > 6.4e7f)
-    throw std::invalid_argument("FrontierMemory::reset: the bounds need more than 64 M cells at " +
+  // Linear indices (the tie order of Dijkstra, frontiers()) stay below 2^60.
+  if ((cells.array() > static_cast<float>(1 << 20)).any())
+    throw std::invalid_argument("FrontierMemory::reset: the bounds need more than 2^20 cells along an axis at " +
                                 std::to_string(config_.resolution_m) + " m");
   bounds_ = bounds;
   spec_.origin = region.min;
   spec_.resolution_m = res;
   spec_.dims = cells.cast<int>().cwiseMax(1);
-  state_.assign(spec_.cell_count(), kUnknown);
-  near_rounds_.assign(spec_.cell_count(), 0);
-  given_up_.assign(spec_.cell_count(), 0);
-  near_wall_.assign(spec_.cell_count(), 0);
+  blocks_.clear();
   given_up_count_ = 0;
   frontiers_.clear();
-  dist_.clear();
-  target_.clear();
-  source_.clear();
-  nearest_ = SIZE_MAX;
+  has_nearest_ = false;
   best_distance_m_ = std::numeric_limits<double>::infinity();
   stalled_rounds_ = 0;
+  initialised_ = true;
+}
+
+FrontierMemory::Ref FrontierMemory::find(const Eigen::Vector3i& c) const {
+  if (!spec_.in_bounds(c.x(), c.y(), c.z())) return {};
+  const Block* b = blocks_.find(Eigen::Vector3i(c.x() >> kBlockEdgeLog2, c.y() >> kBlockEdgeLog2, c.z() >> kBlockEdgeLog2));
+  if (b == nullptr) return {};
+  constexpr int m = kBlockEdge - 1;
+  return {b->neighbour[13], static_cast<std::uint32_t>(local_index(c.x() & m, c.y() & m, c.z() & m))};
+}
+
+FrontierMemory::Ref FrontierMemory::create(const Eigen::Vector3i& c) {
+  const Eigen::Vector3i k(c.x() >> kBlockEdgeLog2, c.y() >> kBlockEdgeLog2, c.z() >> kBlockEdgeLog2);
+  const std::size_t before = blocks_.size();
+  Block* b = nullptr;
+  try {
+    b = &blocks_.get_or_create(k);
+  } catch (const std::length_error& e) {
+    throw std::length_error(std::string("FrontierMemory: ") + e.what());
+  }
+  if (blocks_.size() != before) {  // new: link it with the allocated blocks around it
+    const auto self = static_cast<std::uint32_t>(before);
+    b->neighbour[13] = self;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int o = (dx + 1) + 3 * (dy + 1) + 9 * (dz + 1);
+          if (o == 13) continue;
+          if (Block* n = blocks_.find(k + Eigen::Vector3i(dx, dy, dz))) {
+            b->neighbour[static_cast<std::size_t>(o)] = n->neighbour[13];
+            n->neighbour[static_cast<std::size_t>(26 - o)] = self;
+          }
+        }
+  }
+  constexpr int m = kBlockEdge - 1;
+  return {b->neighbour[13], static_cast<std::uint32_t>(local_index(c.x() & m, c.y() & m, c.z() & m))};
+}
+
+FrontierMemory::Ref FrontierMemory::step(const Ref& r, int dx, int dy, int dz) const {
+  constexpr int m = kBlockEdge - 1;
+  const int l = static_cast<int>(r.cell);
+  const int x = (l & m) + dx, y = ((l >> kBlockEdgeLog2) & m) + dy, z = (l >> (2 * kBlockEdgeLog2)) + dz;
+  // x >> 3 is -1, 0 or 1 for x in [-1, 8]: the neighbour block on that side.
+  const int o = ((x >> kBlockEdgeLog2) + 1) + 3 * ((y >> kBlockEdgeLog2) + 1) + 9 * ((z >> kBlockEdgeLog2) + 1);
+  const std::uint32_t nb = blocks_.block(r.block).neighbour[static_cast<std::size_t>(o)];
+  if (nb == kNone) return {};
+  return {nb, static_cast<std::uint32_t>(local_index(x & m, y & m, z & m))};
+}
+
+Eigen::Vector3i FrontierMemory::coords(const Ref& r) const {
+  constexpr int m = kBlockEdge - 1;
+  const int l = static_cast<int>(r.cell);
+  const Eigen::Vector3i& k = blocks_.key(r.block);
+  return {(k.x() << kBlockEdgeLog2) + (l & m), (k.y() << kBlockEdgeLog2) + ((l >> kBlockEdgeLog2) & m),
+          (k.z() << kBlockEdgeLog2) + (l >> (2 * kBlockEdgeLog2))};
+}
+
+std::uint8_t FrontierMemory::state_at(const Eigen::Vector3i& c) const { return state(find(c)); }
+
+bool FrontierMemory::given_up_at(const Eigen::Vector3i& c) const {
+  const Ref r = find(c);
+  return r.valid() && (blocks_.block(r.block).flags[r.cell] & kGivenUp) != 0;
+}
+
+std::vector<std::size_t> FrontierMemory::frontiers() const {
+  std::vector<std::size_t> out;
+  out.reserve(frontiers_.size());
+  for (const Ref& r : frontiers_) {
+    const Eigen::Vector3i c = coords(r);
+    out.push_back(spec_.linear(c.x(), c.y(), c.z()));
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+bool FrontierMemory::inside(const Eigen::Vector3i& c) const {
+  // Frontier cells and their unknown neighbours both have their centres inside the bounds: the
+  // margin around them is for paths only.
+  return spec_.in_bounds(c.x(), c.y(), c.z()) &&
+         (config_.frontiers_in_margin || bounds_.contains(spec_.center_of(c.x(), c.y(), c.z())));
+}
+
+bool FrontierMemory::is_frontier(const Ref& r) const {
+  const Block& b = blocks_.block(r.block);
+  if (b.state[r.cell] != kFree || (b.flags[r.cell] & kGivenUp) != 0) return false;
+  const Eigen::Vector3i c = coords(r);
+  if (!inside(c)) return false;
+  auto unknown = [&](int dx, int dy, int dz) {
+    return inside(c + Eigen::Vector3i(dx, dy, dz)) && state(step(r, dx, dy, dz)) == kUnknown;
+  };
+  return unknown(-1, 0, 0) || unknown(1, 0, 0) || unknown(0, -1, 0) || unknown(0, 1, 0) ||
+         (!config_.horizontal_only && (unknown(0, 0, -1) || unknown(0, 0, 1)));
+}
+
+void FrontierMemory::set_frontier(const Ref& r, bool on) {
+  Block& b = blocks_.block(r.block);
+  if (((b.flags[r.cell] & kFrontier) != 0) == on) return;
+  if (on) {
+    b.frontier_slot[r.cell] = static_cast<std::uint32_t>(frontiers_.size());
+    frontiers_.push_back(r);
+    b.flags[r.cell] |= kFrontier;
+  } else {  // swap with the last entry
+    const std::uint32_t slot = b.frontier_slot[r.cell];
+    const Ref last = frontiers_.back();
+    frontiers_[slot] = last;
+    blocks_.block(last.block).frontier_slot[last.cell] = slot;
+    frontiers_.pop_back();
+    b.frontier_slot[r.cell] = kNone;
+    b.flags[r.cell] = static_cast<std::uint8_t>(b.flags[r.cell] & ~kFrontier);
+  }
+}
+
+void FrontierMemory::give_up(const Ref& r) {
+  flags(r) |= kGivenUp;
+  ++given_up_count_;
+  set_frontier(r, false);
 }
 
 void FrontierMemory::update(const GridView& local, const Box& bounds) {
-  if (!initialised() || bounds.min != bounds_.min || bounds.max != bounds_.max) reset(bounds);
+  if (!initialised_ || bounds.min != bounds_.min || bounds.max != bounds_.max) reset(bounds);
   if (local.log_odds == nullptr || local.observed == nullptr || (local.spec.dims.array() <= 0).any())
     throw std::invalid_argument("FrontierMemory::update: invalid local grid view");
   const GridSpec& ls = local.spec;
   if (!(ls.resolution_m > 0.0f) || ls.resolution_m * 32.0f < spec_.resolution_m)
     throw std::invalid_argument("FrontierMemory::update: the local grid's cells must be at least 1/32 of the coarse cell");
-  // Coarse cells that the local grid overlaps, as a sub-box [lo, hi) of the coarse grid.
+  // Coarse cells that the local grid overlaps, as a sub-box [lo, hi) of the region.
   const Eigen::Vector3i lo = spec_.cell_of(ls.center_of(0, 0, 0)).cwiseMax(0);
   const Eigen::Vector3i hi =
       (spec_.cell_of(ls.center_of(ls.dims.x() - 1, ls.dims.y() - 1, ls.dims.z() - 1)) + Eigen::Vector3i::Ones())
           .cwiseMin(spec_.dims);
-  if ((hi.array() <= lo.array()).any()) {
-    find_frontiers();
-    return;
-  }
+  if ((hi.array() <= lo.array()).any()) return;
   const Eigen::Vector3i sub = hi - lo;
   const std::size_t sub_cells = static_cast<std::size_t>(sub.x()) * static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(sub.z());
-  std::vector<std::uint16_t> free_count(sub_cells, 0), occupied_count(sub_cells, 0);
+  free_count_.assign(sub_cells, 0);
+  occupied_count_.assign(sub_cells, 0);
   const float thr = local.occupied_threshold_log_odds;
   // The sub-box coordinate of each local row, column and layer (-1: outside the region); the same
   // cell_of(center_of(...)) as per cell, once per axis.
@@ -107,120 +238,130 @@ void FrontierMemory::update(const GridView& local, const Box& bounds) {
         // NaN counts as occupied: never fly into it. A coarse cell holds at most
         // ceil(coarse / local resolution)^3 < 2^16 local cells (checked above).
         if (local.log_odds[i] <= thr)
-          ++free_count[j];
+          ++free_count_[j];
         else
-          ++occupied_count[j];
+          ++occupied_count_[j];
       }
     }
   }
+  // The observed coarse cells and their new states; their blocks are allocated first, so that a
+  // memory limit reached leaves the memory as it was.
+  std::vector<std::pair<Ref, std::uint8_t>>& pending = changed_;
+  pending.clear();
+  Eigen::Vector3i last_block(std::numeric_limits<int>::min(), 0, 0);
+  std::uint32_t last_index = kNone;
   for (int z = 0; z < sub.z(); ++z)
     for (int y = 0; y < sub.y(); ++y)
       for (int x = 0; x < sub.x(); ++x) {
         const std::size_t j = static_cast<std::size_t>(x) +
                               static_cast<std::size_t>(sub.x()) * (static_cast<std::size_t>(y) + static_cast<std::size_t>(sub.y()) * static_cast<std::size_t>(z));
-        const int nf = free_count[j], no = occupied_count[j];
+        const int nf = free_count_[j], no = occupied_count_[j];
         if (nf + no == 0) continue;
-        state_[spec_.linear(lo.x() + x, lo.y() + y, lo.z() + z)] = no == 0 ? kFree : nf >= no ? kMixed : kOccupied;
+        const std::uint8_t s = no == 0 ? kFree : nf >= no ? kMixed : kOccupied;
+        const Eigen::Vector3i c = lo + Eigen::Vector3i(x, y, z);
+        const Eigen::Vector3i k(c.x() >> kBlockEdgeLog2, c.y() >> kBlockEdgeLog2, c.z() >> kBlockEdgeLog2);
+        Ref r;
+        if (k == last_block) {  // a row's cells share blocks: one hash lookup per block and row
+          constexpr int m = kBlockEdge - 1;
+          r = {last_index, static_cast<std::uint32_t>(local_index(c.x() & m, c.y() & m, c.z() & m))};
+        } else {
+          r = create(c);
+          last_block = k;
+          last_index = r.block;
+        }
+        pending.emplace_back(r, s);
       }
-  update_walls(lo, hi);
-  find_frontiers();
-}
+  // Write the states; `changed_` keeps the cells whose state changed, with their old states.
+  std::size_t n_changed = 0;
+  for (std::size_t k = 0; k < pending.size(); ++k) {
+    const auto [r, s] = pending[k];  // a copy: the entry may be overwritten below
+    std::uint8_t& st = blocks_.block(r.block).state[r.cell];
+    if (st == s) continue;
+    pending[n_changed++] = {r, st};
+    st = s;
+  }
+  pending.resize(n_changed);
 
-void FrontierMemory::update_walls(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi) {
-  // near_wall = 3 x 3 x 3 dilation of (state >= kOccupied), separably: x, then y, then z. Cells in
-  // [a, b) are recomputed; the passes read one more cell on each side where the grid has it.
-  const Eigen::Vector3i a = (lo - Eigen::Vector3i::Ones()).cwiseMax(0);
-  const Eigen::Vector3i b = (hi + Eigen::Vector3i::Ones()).cwiseMin(spec_.dims);
-  const Eigen::Vector3i ea = (a - Eigen::Vector3i::Ones()).cwiseMax(0);
-  const Eigen::Vector3i eb = (b + Eigen::Vector3i::Ones()).cwiseMin(spec_.dims);
-  const Eigen::Vector3i e = eb - ea;  // the extended box the scratch covers
-  const std::size_t ex = static_cast<std::size_t>(e.x()), exy = ex * static_cast<std::size_t>(e.y());
-  wall_x_.assign(exy * static_cast<std::size_t>(e.z()), 0);
-  wall_y_.assign(wall_x_.size(), 0);
-  auto at = [&](int x, int y, int z) {
-    return static_cast<std::size_t>(x - ea.x()) + ex * static_cast<std::size_t>(y - ea.y()) + exy * static_cast<std::size_t>(z - ea.z());
+  auto mark = [&](const Ref& r) {
+    if (!r.valid()) return;
+    std::uint8_t& f = flags(r);
+    if (f & kDirty) return;
+    f |= kDirty;
+    dirty_.push_back(r);
   };
-  const int nx = spec_.dims.x();
-  for (int z = ea.z(); z < eb.z(); ++z)
-    for (int y = ea.y(); y < eb.y(); ++y) {
-      const std::uint8_t* row = state_.data() + spec_.linear(0, y, z);
-      for (int x = a.x(); x < b.x(); ++x) {
-        const bool w = row[x] >= kOccupied || (x > 0 && row[x - 1] >= kOccupied) || (x + 1 < nx && row[x + 1] >= kOccupied);
-        wall_x_[at(x, y, z)] = w;
-      }
+  auto unmark = [&](const Ref& r) { flags(r) = static_cast<std::uint8_t>(flags(r) & ~kDirty); };
+  // near_wall = 3 x 3 x 3 dilation of (state >= kOccupied): recomputed at every changed cell, and
+  // around those whose wall class changed. Unknown cells of allocated blocks may hold a stale flag:
+  // only passable cells' flags are read, and a cell is recomputed when it becomes known.
+  dirty_.clear();
+  for (const auto& [r, old] : changed_) {
+    if ((old >= kOccupied) == (state(r) >= kOccupied)) {
+      mark(r);
+      continue;
     }
-  for (int z = ea.z(); z < eb.z(); ++z)
-    for (int y = a.y(); y < b.y(); ++y)
-      for (int x = a.x(); x < b.x(); ++x)
-        wall_y_[at(x, y, z)] = wall_x_[at(x, y, z)] | (y > ea.y() ? wall_x_[at(x, y - 1, z)] : 0) |
-                               (y + 1 < eb.y() ? wall_x_[at(x, y + 1, z)] : 0);
-  for (int z = a.z(); z < b.z(); ++z)
-    for (int y = a.y(); y < b.y(); ++y)
-      for (int x = a.x(); x < b.x(); ++x)
-        near_wall_[spec_.linear(x, y, z)] = wall_y_[at(x, y, z)] | (z > ea.z() ? wall_y_[at(x, y, z - 1)] : 0) |
-                                            (z + 1 < eb.z() ? wall_y_[at(x, y, z + 1)] : 0);
-}
-
-void FrontierMemory::find_frontiers() {
-  frontiers_.clear();
-  const int nx = spec_.dims.x(), ny = spec_.dims.y(), nz = spec_.dims.z();
-  // Frontier cells and their unknown neighbours both have their centres inside the bounds: the
-  // margin around them is for paths only.
-  auto inside = [&](int x, int y, int z) {
-    return spec_.in_bounds(x, y, z) && (config_.frontiers_in_margin || bounds_.contains(spec_.center_of(x, y, z)));
-  };
-  auto unknown = [&](int x, int y, int z) { return inside(x, y, z) && state_[spec_.linear(x, y, z)] == kUnknown; };
-  for (int z = 0; z < nz; ++z)
-    for (int y = 0; y < ny; ++y)
-      for (int x = 0; x < nx; ++x) {
-        const std::size_t i = spec_.linear(x, y, z);
-        if (state_[i] != kFree || given_up_[i] || !inside(x, y, z)) continue;
-        if (unknown(x - 1, y, z) || unknown(x + 1, y, z) || unknown(x, y - 1, z) || unknown(x, y + 1, z) ||
-            (!config_.horizontal_only && (unknown(x, y, z - 1) || unknown(x, y, z + 1))))
-          frontiers_.push_back(i);
-      }
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) mark(step(r, dx, dy, dz));
+  }
+  for (const Ref& r : dirty_) {
+    bool wall = false;
+    for (int dz = -1; dz <= 1 && !wall; ++dz)
+      for (int dy = -1; dy <= 1 && !wall; ++dy)
+        for (int dx = -1; dx <= 1 && !wall; ++dx) wall = state(step(r, dx, dy, dz)) >= kOccupied;
+    std::uint8_t& f = flags(r);
+    f = static_cast<std::uint8_t>(wall ? (f | kNearWall) : (f & ~kNearWall));
+    unmark(r);
+  }
+  // A cell's frontier flag depends on its own state and its face neighbours' (in x and y only when
+  // horizontal_only): recomputed at the changed cells and those neighbours.
+  dirty_.clear();
+  for (const auto& [r, old] : changed_) {
+    mark(r);
+    mark(step(r, -1, 0, 0));
+    mark(step(r, 1, 0, 0));
+    mark(step(r, 0, -1, 0));
+    mark(step(r, 0, 1, 0));
+    if (!config_.horizontal_only) {
+      mark(step(r, 0, 0, -1));
+      mark(step(r, 0, 0, 1));
+    }
+  }
+  for (const Ref& r : dirty_) {
+    set_frontier(r, is_frontier(r));
+    unmark(r);
+  }
 }
 
 void FrontierMemory::note_position(const Eigen::Vector3f& position) {
-  if (!initialised() || !position.allFinite()) return;
+  if (!initialised_ || !position.allFinite()) return;
   const auto r = static_cast<float>(config_.give_up_radius_m);
   const Eigen::Vector3i lo = spec_.cell_of(position - Eigen::Vector3f::Constant(r)).cwiseMax(0);
   const Eigen::Vector3i hi = spec_.cell_of(position + Eigen::Vector3f::Constant(r)).cwiseMin(spec_.dims - Eigen::Vector3i::Ones());
-  bool changed = false;
   for (int z = lo.z(); z <= hi.z(); ++z)
     for (int y = lo.y(); y <= hi.y(); ++y)
       for (int x = lo.x(); x <= hi.x(); ++x) {
-        const std::size_t i = spec_.linear(x, y, z);
-        if (given_up_[i] || (spec_.center_of(x, y, z) - position).norm() > r) continue;
-        if (!std::binary_search(frontiers_.begin(), frontiers_.end(), i)) continue;
-        if (++near_rounds_[i] >= config_.give_up_rounds) {
-          given_up_[i] = 1;
-          ++given_up_count_;
-          changed = true;
-        }
+        const Ref c = find({x, y, z});
+        if (!c.valid()) continue;
+        Block& b = blocks_.block(c.block);
+        if ((b.flags[c.cell] & kFrontier) == 0 || (spec_.center_of(x, y, z) - position).norm() > r) continue;
+        if (++b.near_rounds[c.cell] >= config_.give_up_rounds) give_up(c);
       }
-  if (changed) std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
 }
 
-void FrontierMemory::give_up_around(std::size_t cell) {
-  auto center = [&](std::size_t i) {
-    const Eigen::Vector3i c = spec_.cell_coords(i);
-    return spec_.center_of(c.x(), c.y(), c.z());
-  };
-  const Eigen::Vector3f c = center(cell);
+void FrontierMemory::give_up_around(const Eigen::Vector3i& cell) {
+  const Eigen::Vector3f c = spec_.center_of(cell.x(), cell.y(), cell.z());
   const auto r = static_cast<float>(config_.give_up_radius_m);
-  for (std::size_t f : frontiers_) {
-    if (f == cell || (center(f) - c).norm() <= r) {
-      given_up_[f] = 1;
-      ++given_up_count_;
-    }
+  std::vector<Ref> dead;
+  for (const Ref& f : frontiers_) {
+    const Eigen::Vector3i fc = coords(f);
+    if (fc == cell || (spec_.center_of(fc.x(), fc.y(), fc.z()) - c).norm() <= r) dead.push_back(f);
   }
-  std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
+  for (const Ref& f : dead) give_up(f);
 }
 
 void FrontierMemory::note_progress(double distance_m) {
-  if (!initialised()) return;
-  if (!std::isfinite(distance_m) || nearest_ == SIZE_MAX) {
+  if (!initialised_) return;
+  if (!std::isfinite(distance_m) || !has_nearest_) {
     best_distance_m_ = std::numeric_limits<double>::infinity();
     stalled_rounds_ = 0;
     return;
@@ -238,49 +379,51 @@ void FrontierMemory::note_progress(double distance_m) {
 }
 
 void FrontierMemory::drop_given_up(const GridSpec& local, std::vector<std::uint8_t>& mask) const {
-  if (!initialised() || given_up_count_ == 0) return;
+  if (!initialised_ || given_up_count_ == 0) return;
   if (mask.size() != local.cell_count()) throw std::invalid_argument("FrontierMemory::drop_given_up: mask size differs from the grid");
   for (int z = 0; z < local.dims.z(); ++z)
     for (int y = 0; y < local.dims.y(); ++y)
       for (int x = 0; x < local.dims.x(); ++x) {
         const std::size_t i = local.linear(x, y, z);
-        if (!mask[i]) continue;
-        const Eigen::Vector3i c = spec_.cell_of(local.center_of(x, y, z));
-        if (spec_.in_bounds(c.x(), c.y(), c.z()) && given_up_[spec_.linear(c.x(), c.y(), c.z())]) mask[i] = 0;
+        if (mask[i] && given_up_at(spec_.cell_of(local.center_of(x, y, z)))) mask[i] = 0;
       }
 }
 
 std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f>& queries) const {
-  return distance_from(frontiers_, queries);
+  return distance_from(frontiers_, queries, nullptr);
 }
 
 std::vector<float> FrontierMemory::distance_to(const Eigen::Vector3f& goal, const std::vector<Eigen::Vector3f>& queries) const {
-  std::vector<std::size_t> sources;
-  if (initialised() && goal.allFinite()) {
+  std::vector<Ref> sources;
+  Eigen::Vector3i unstored;
+  bool have_unstored = false;
+  if (initialised_ && goal.allFinite()) {
     const Eigen::Vector3i c = spec_.cell_of(goal);
-    if (spec_.in_bounds(c.x(), c.y(), c.z())) sources.push_back(spec_.linear(c.x(), c.y(), c.z()));
+    if (spec_.in_bounds(c.x(), c.y(), c.z())) {
+      const Ref r = find(c);
+      if (r.valid()) {
+        sources.push_back(r);
+      } else {
+        unstored = c;
+        have_unstored = true;
+      }
+    }
   }
-  std::vector<float> out = distance_from(sources, queries);
-  nearest_ = SIZE_MAX;  // the stall rule follows frontiers, not the goal
+  std::vector<float> out = distance_from(sources, queries, have_unstored ? &unstored : nullptr);
+  has_nearest_ = false;  // the stall rule follows frontiers, not the goal
   return out;
 }
 
-std::vector<float> FrontierMemory::distance_from(const std::vector<std::size_t>& sources,
-                                                 const std::vector<Eigen::Vector3f>& queries) const {
-  constexpr float kInf = std::numeric_limits<float>::infinity();
+std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources, const std::vector<Eigen::Vector3f>& queries,
+                                                 const Eigen::Vector3i* unstored_source) const {
   std::vector<float> out(queries.size(), kInf);
-  nearest_ = SIZE_MAX;
-  if (!initialised() || sources.empty() || queries.empty()) return out;
-  const std::size_t n = spec_.cell_count();
-  auto free_cell = [&](std::size_t i) { return state_[i] == kFree || state_[i] == kMixed; };
-  // The 26 neighbours as linear offsets with their edge lengths, for the start cells and Dijkstra;
-  // cells on the grid's faces take the bounds-checked path.
-  const int nx = spec_.dims.x(), ny = spec_.dims.y(), nz = spec_.dims.z();
+  has_nearest_ = false;
+  if (!initialised_ || (sources.empty() && unstored_source == nullptr) || queries.empty()) return out;
+  // The 26 neighbours with their edge lengths, z-, y-, then x-major (the start cells' order).
   const double res = spec_.resolution_m;
-  const double step[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
+  const double step_length[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
   struct Step {
     int dx, dy, dz;
-    std::ptrdiff_t offset;
     double length;
   };
   std::array<Step, 26> steps{};
@@ -291,101 +434,100 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<std::size_t>&
         for (int dx = -1; dx <= 1; ++dx) {
           const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
           if (order == 0) continue;
-          steps[k++] = {dx, dy, dz, dx + static_cast<std::ptrdiff_t>(nx) * (dy + static_cast<std::ptrdiff_t>(ny) * dz),
-                        step[order]};
+          steps[k++] = {dx, dy, dz, step_length[order]};
         }
   }
+  auto cell = [&](const Ref& r) -> Block& { return blocks_.block(r.block); };
   // Per query: the passable cells it may start from (its own, else its passable 26-neighbours) and the
   // distance from the point's cell to each.
-  std::vector<std::vector<std::pair<std::size_t, double>>> starts(queries.size());
-  std::vector<std::size_t> targets;
+  std::vector<std::vector<std::pair<Ref, double>>> starts(queries.size());
+  std::vector<Ref> targets;
   for (std::size_t q = 0; q < queries.size(); ++q) {
     if (!queries[q].allFinite()) continue;
     const Eigen::Vector3i c = spec_.cell_of(queries[q]);
     if (!spec_.in_bounds(c.x(), c.y(), c.z())) continue;
-    const std::size_t i = spec_.linear(c.x(), c.y(), c.z());
-    if (free_cell(i)) {
+    const Ref i = find(c);
+    if (passable(state(i))) {
       starts[q].emplace_back(i, 0.0);
     } else {
       for (const Step& st : steps) {
-        if (!spec_.in_bounds(c.x() + st.dx, c.y() + st.dy, c.z() + st.dz)) continue;
-        const std::size_t j = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + st.offset);
-        if (free_cell(j)) starts[q].emplace_back(j, st.length);
+        const Eigen::Vector3i n = c + Eigen::Vector3i(st.dx, st.dy, st.dz);
+        if (!spec_.in_bounds(n.x(), n.y(), n.z())) continue;
+        const Ref j = i.valid() ? step(i, st.dx, st.dy, st.dz) : find(n);
+        if (passable(state(j))) starts[q].emplace_back(j, st.length);
       }
     }
-    for (const auto& s : starts[q]) targets.push_back(s.first);
+    for (const auto& s : starts[q]) {
+      std::uint8_t& f = cell(s.first).flags[s.first.cell];
+      if ((f & kTarget) == 0) targets.push_back(s.first);
+      f |= kTarget;
+    }
   }
   if (targets.empty()) return out;
-  std::sort(targets.begin(), targets.end());
-  targets.erase(std::unique(targets.begin(), targets.end()), targets.end());
 
-  // Dijkstra from the live frontiers through Free cells, stopped once every target is settled.
-  // dist_ and target_ persist between calls (+inf and 0 between them): only the cells reached and
-  // the targets are reset after. Keys are float: paths of a few thousand cells keep 1e-5 relative.
-  std::vector<float>& dist = dist_;
-  if (dist.size() != n) dist.assign(n, kInf);
-  if (source_.size() != n) source_.assign(n, 0);
-  if (target_.size() != n) target_.assign(n, 0);
-  for (std::size_t t : targets) target_[t] = 1;
-  std::vector<std::size_t>& touched = touched_;
-  touched.clear();
+  // Dijkstra from the sources through passable cells, stopped once every target is settled. The
+  // blocks' dist (+inf) and kTarget (clear) are restored after for the cells reached and the
+  // targets. Keys are float: paths of a few thousand cells keep 1e-5 relative.
+  touched_.clear();
   const auto wall_factor = static_cast<float>(config_.wall_cost_factor);
-  using Item = std::pair<float, std::uint32_t>;
   std::vector<Item>& heap = heap_;
   heap.clear();
-  auto push = [&](float d, std::size_t j) {
-    heap.emplace_back(d, static_cast<std::uint32_t>(j));
-    std::push_heap(heap.begin(), heap.end(), std::greater<>());
+  auto linear = [&](const Ref& r) {
+    const Eigen::Vector3i c = coords(r);
+    return static_cast<std::uint64_t>(spec_.linear(c.x(), c.y(), c.z()));
   };
-  for (std::size_t f : sources) {
-    dist[f] = 0.0f;
-    source_[f] = static_cast<std::uint32_t>(f);
-    touched.push_back(f);
-    heap.emplace_back(0.0f, static_cast<std::uint32_t>(f));
+  auto relax = [&](const Ref& j, float d, float length, std::uint32_t source) {
+    if (!j.valid()) return;
+    Block& b = cell(j);
+    if (!passable(b.state[j.cell])) return;
+    const float nd = d + ((b.flags[j.cell] & kNearWall) ? length * wall_factor : length);
+    if (nd < b.dist[j.cell]) {
+      if (b.dist[j.cell] == kInf) touched_.push_back(j);
+      b.dist[j.cell] = nd;
+      b.source[j.cell] = source;
+      heap.push_back(Item{nd, linear(j), j});
+      std::push_heap(heap.begin(), heap.end(), std::greater<>());
+    }
+  };
+  for (std::size_t k = 0; k < sources.size(); ++k) {
+    const Ref& f = sources[k];
+    cell(f).dist[f.cell] = 0.0f;
+    cell(f).source[f.cell] = static_cast<std::uint32_t>(k);
+    touched_.push_back(f);
+    heap.push_back(Item{0.0f, linear(f), f});
   }
   std::make_heap(heap.begin(), heap.end(), std::greater<>());
+  if (unstored_source != nullptr) {  // a source in unobserved space: its neighbours, as its pop would
+    const Eigen::Vector3i& c = *unstored_source;
+    for (const Step& s : steps) relax(find(c + Eigen::Vector3i(s.dx, s.dy, s.dz)), 0.0f, static_cast<float>(s.length), 0);
+  }
   std::size_t unsettled = targets.size();
-  auto relax = [&](std::size_t i, float d, const Step& s) {
-    const std::size_t j = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(i) + s.offset);
-    if (!free_cell(j)) return;
-    const auto length = static_cast<float>(s.length);
-    const float nd = d + (near_wall_[j] ? length * wall_factor : length);
-    if (nd < dist[j]) {
-      if (dist[j] == kInf) touched.push_back(j);
-      dist[j] = nd;
-      source_[j] = source_[i];
-      push(nd, j);
-    }
-  };
   while (!heap.empty()) {
     std::pop_heap(heap.begin(), heap.end(), std::greater<>());
-    const auto [d, i32] = heap.back();
+    const Item top = heap.back();
     heap.pop_back();
-    const std::size_t i = i32;
-    if (d > dist[i]) continue;
-    if (target_[i] && --unsettled == 0) break;
-    const Eigen::Vector3i c = spec_.cell_coords(i);
-    if (c.x() > 0 && c.y() > 0 && c.z() > 0 && c.x() + 1 < nx && c.y() + 1 < ny && c.z() + 1 < nz) {
-      for (const Step& s : steps) relax(i, d, s);
-    } else {
-      for (const Step& s : steps)
-        if (spec_.in_bounds(c.x() + s.dx, c.y() + s.dy, c.z() + s.dz))
-          relax(i, d, s);
-    }
+    const Block& b = cell(top.ref);
+    if (top.d > b.dist[top.ref.cell]) continue;
+    if ((b.flags[top.ref.cell] & kTarget) && --unsettled == 0) break;
+    const std::uint32_t source = b.source[top.ref.cell];
+    for (const Step& s : steps) relax(step(top.ref, s.dx, s.dy, s.dz), top.d, static_cast<float>(s.length), source);
   }
-  for (std::size_t t : targets) target_[t] = 0;
-  nearest_ = SIZE_MAX;
+  for (const Ref& t : targets) cell(t).flags[t.cell] = static_cast<std::uint8_t>(cell(t).flags[t.cell] & ~kTarget);
   for (std::size_t q = 0; q < queries.size(); ++q) {
     double best = std::numeric_limits<double>::infinity();
-    for (const auto& [cell, offset] : starts[q]) {
-      if (static_cast<double>(dist[cell]) + offset < best) {
-        best = static_cast<double>(dist[cell]) + offset;
-        if (q == 0) nearest_ = source_[cell];
+    for (const auto& [r, offset] : starts[q]) {
+      const Block& b = cell(r);
+      if (static_cast<double>(b.dist[r.cell]) + offset < best) {
+        best = static_cast<double>(b.dist[r.cell]) + offset;
+        if (q == 0) {
+          has_nearest_ = true;
+          nearest_ = unstored_source != nullptr && sources.empty() ? *unstored_source : coords(sources[b.source[r.cell]]);
+        }
       }
     }
     out[q] = static_cast<float>(best);
   }
-  for (std::size_t i : touched) dist[i] = kInf;
+  for (const Ref& r : touched_) cell(r).dist[r.cell] = kInf;
   return out;
 }
 

@@ -21,7 +21,17 @@
 // planning rounds without clearing them are given up for good, and local frontier cells inside
 // given-up coarse cells are dropped too, so that neither field can hold the vehicle at a spot it
 // cannot improve.
+//
+// Storage is sparse: the region (bounds plus margin) is a lattice of coarse cells, and only blocks
+// of 8 x 8 x 8 of them that a fold observed are allocated (a BlockMap, pipeline/map/block_grid.h),
+// so unknown space costs nothing and the bounds may span kilometres. A fold touches the blocks the
+// local grid covers; the frontier flags and wall flags are recomputed only around the cells whose
+// state changed; the frontier set is a list kept in step with the flags; Dijkstra runs over the
+// blocks and breaks ties in the order of the cells' linear indices in the region, so results do not
+// depend on the storage.
 
+#include <array>
+#include <cstddef>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -30,6 +40,7 @@
 
 #include <Eigen/Core>
 
+#include "pipeline/map/block_grid.h"
 #include "pipeline/map/grid_view.h"
 #include "pipeline/types.h"
 
@@ -72,6 +83,8 @@ struct FrontierMemoryConfig {
   /// Frontiers may also lie in the margin around the bounds (for a planner with a travel margin,
   /// when parts of the bounds connect only through passages outside them).
   bool frontiers_in_margin = false;
+  /// Cap on the memory's blocks (bytes): update() throws std::length_error beyond it.
+  std::size_t memory_limit_bytes = kDefaultMapMemoryLimitBytes;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;
@@ -84,12 +97,15 @@ class FrontierMemory {
   explicit FrontierMemory(FrontierMemoryConfig config = {});
 
   const FrontierMemoryConfig& config() const { return config_; }
-  /// (Re)allocates the coarse grid over `bounds` plus margin_m, all Unknown. Throws std::invalid_argument on empty
-  /// or non-finite bounds. update() calls it when the bounds change.
+  /// Sets the region to `bounds` plus margin_m, all Unknown (no block allocated). Throws
+  /// std::invalid_argument on empty or non-finite bounds, or a region of more than 2^20 cells along
+  /// an axis. update() calls it when the bounds change.
   void reset(const Box& bounds);
-  bool initialised() const { return !state_.empty(); }
+  bool initialised() const { return initialised_; }
 
-  /// Folds the local grid in (see the file comment); then recomputes the frontier set.
+  /// Folds the local grid in (see the file comment) and updates the frontier set and wall flags
+  /// around the cells whose state changed. Throws std::length_error when the blocks would exceed
+  /// memory_limit_bytes.
   void update(const GridView& local, const Box& bounds);
   /// Give-up accounting for one planning round with the vehicle at `position`.
   void note_position(const Eigen::Vector3f& position);
@@ -109,38 +125,85 @@ class FrontierMemory {
   /// Clears local frontier cells whose coarse cell was given up (mask over local.spec's cells).
   void drop_given_up(const GridSpec& local, std::vector<std::uint8_t>& mask) const;
 
+  /// The region's lattice: origin (the min corner of bounds minus margin), resolution and cells per
+  /// axis. Only observed blocks of it are stored.
   const GridSpec& spec() const { return spec_; }
-  const std::vector<std::uint8_t>& states() const { return state_; }
+  /// State of coarse cell c of spec() (kUnknown outside the region or where nothing was observed).
+  std::uint8_t state_at(const Eigen::Vector3i& c) const;
+  bool given_up_at(const Eigen::Vector3i& c) const;
   std::size_t frontier_count() const { return frontiers_.size(); }
   std::size_t given_up_count() const { return given_up_count_; }
-  /// Linear coarse indices of the live frontiers, ascending.
-  const std::vector<std::size_t>& frontiers() const { return frontiers_; }
+  /// spec().linear() indices of the live frontiers, ascending (a sorted copy of the set).
+  std::vector<std::size_t> frontiers() const;
+  /// Blocks of kBlockEdge^3 coarse cells allocated, and the bytes they and the hash table hold.
+  std::size_t block_count() const { return blocks_.size(); }
+  std::size_t memory_bytes() const { return blocks_.memory_bytes(); }
+
+  static constexpr int kBlockEdgeLog2 = 3;
+  static constexpr int kBlockEdge = 1 << kBlockEdgeLog2;
+  static constexpr int kBlockCells = kBlockEdge * kBlockEdge * kBlockEdge;
 
  private:
-  void find_frontiers();
-  std::vector<float> distance_from(const std::vector<std::size_t>& sources, const std::vector<Eigen::Vector3f>& queries) const;
-  void update_walls(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi);
+  static constexpr std::uint32_t kNone = 0xFFFFFFFFu;
+  /// Per-cell flags.
+  enum : std::uint8_t { kNearWall = 1, kGivenUp = 2, kFrontier = 4, kTarget = 8, kDirty = 16 };
+  /// One block of coarse cells: the persistent state and distance_at's scratch (dist +inf and
+  /// kTarget clear between calls), with the indices of its 26 neighbour blocks (kNone: none yet).
+  struct Block {
+    std::array<std::uint8_t, kBlockCells> state;
+    std::array<std::uint8_t, kBlockCells> flags;
+    std::array<std::uint16_t, kBlockCells> near_rounds;  ///< rounds a frontier cell spent near the vehicle
+    std::array<std::uint32_t, kBlockCells> frontier_slot;  ///< place in frontiers_, kNone if not a frontier
+    std::array<float, kBlockCells> dist;
+    std::array<std::uint32_t, kBlockCells> source;  ///< index of the source each reached cell's distance comes from
+    std::array<std::uint32_t, 27> neighbour;  ///< block indices at offsets (dx+1) + 3 (dy+1) + 9 (dz+1)
+  };
+  /// A cell: its block's index (allocation order) and its place in the block.
+  struct Ref {
+    std::uint32_t block = kNone;
+    std::uint32_t cell = 0;
+    bool valid() const { return block != kNone; }
+  };
+  static Block empty_block();
+  static int local_index(int x, int y, int z) { return x + kBlockEdge * (y + kBlockEdge * z); }
+  Ref find(const Eigen::Vector3i& c) const;
+  Ref create(const Eigen::Vector3i& c);
+  /// The cell at offset (dx, dy, dz) in [-1, 1] from r (invalid where that block is not allocated).
+  Ref step(const Ref& r, int dx, int dy, int dz) const;
+  Eigen::Vector3i coords(const Ref& r) const;
+  std::uint8_t state(const Ref& r) const { return r.valid() ? blocks_.block(r.block).state[r.cell] : std::uint8_t{kUnknown}; }
+  std::uint8_t& flags(const Ref& r) { return blocks_.block(r.block).flags[r.cell]; }
+  bool inside(const Eigen::Vector3i& c) const;
+  bool is_frontier(const Ref& r) const;
+  void set_frontier(const Ref& r, bool on);
+  void give_up(const Ref& r);
+  void give_up_around(const Eigen::Vector3i& cell);
+  std::vector<float> distance_from(const std::vector<Ref>& sources, const std::vector<Eigen::Vector3f>& queries,
+                                   const Eigen::Vector3i* unstored_source) const;  ///< a source outside the stored blocks
 
   FrontierMemoryConfig config_;
+  bool initialised_ = false;
   Box bounds_;
   GridSpec spec_;
-  std::vector<std::uint8_t> state_;
-  std::vector<std::uint16_t> near_rounds_;  ///< rounds a frontier cell spent near the vehicle
-  std::vector<std::uint8_t> given_up_;
-  std::vector<std::uint8_t> near_wall_;  ///< Mixed, or an Occupied or Mixed cell among the 26 neighbours
-  std::vector<std::uint8_t> wall_x_, wall_y_;  ///< update_walls' scratch (the x and xy dilations)
+  mutable BlockMap<Block> blocks_;  ///< mutable for distance_at's scratch inside the blocks
   std::size_t given_up_count_ = 0;
-  std::vector<std::size_t> frontiers_;
-  void give_up_around(std::size_t cell);
+  std::vector<Ref> frontiers_;  ///< the live frontiers, in no particular order
+  std::vector<std::uint16_t> free_count_, occupied_count_;  ///< update()'s fold scratch
+  std::vector<std::pair<Ref, std::uint8_t>> changed_;        ///< update()'s changed cells and their old states
+  std::vector<Ref> dirty_;                                    ///< update()'s cells to recompute
 
-  mutable std::vector<float> dist_;           ///< distance_at's scratch, all +inf between calls
-  mutable std::vector<std::uint8_t> target_;  ///< distance_at's target marks, all 0 between calls
-  mutable std::vector<std::pair<float, std::uint32_t>> heap_;  ///< distance_at's priority queue
-  mutable std::vector<std::uint32_t> source_;  ///< the frontier each reached cell's distance comes from
-  mutable std::size_t nearest_ = SIZE_MAX;     ///< the frontier nearest to the last call's first query
+  struct Item {
+    float d;
+    std::uint64_t linear;  ///< spec().linear() of the cell: ties are popped in the dense grid's order
+    Ref ref;
+    bool operator>(const Item& o) const { return d > o.d || (d == o.d && linear > o.linear); }
+  };
+  mutable std::vector<Item> heap_;           ///< distance_at's priority queue
+  mutable std::vector<Ref> touched_;         ///< the cells it set
+  mutable bool has_nearest_ = false;         ///< the frontier nearest to the last call's first query ...
+  mutable Eigen::Vector3i nearest_ = Eigen::Vector3i::Zero();  ///< ... at these coarse coordinates
   double best_distance_m_ = std::numeric_limits<double>::infinity();
   int stalled_rounds_ = 0;
-  mutable std::vector<std::size_t> touched_;  ///< the cells it set
 };
 
 }  // namespace gmmx::planner
