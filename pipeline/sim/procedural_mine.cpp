@@ -131,6 +131,8 @@ std::size_t join_contacts_once(CellGrid* g) {
   Word* m0 = buf.data() + 8 * n;
   Word* m1 = buf.data() + 9 * n;
   Word* m2 = buf.data() + 10 * n;
+  const Word* cell[8];  // the 2 x 2 x 2 window's cell code dx | dy << 1 | dz << 2 -> its words
+  for (int code = 0; code < 8; ++code) cell[code] = (code & 1) ? S[code >> 1] : R[code >> 1];
   std::size_t added = 0;
   const int dj[4] = {0, 1, 0, 1}, dk[4] = {0, 0, 1, 1};
   // Two free cells diagonal in a 2 x 2 window, the other two rock: fill one of the rock cells.
@@ -175,14 +177,13 @@ std::size_t join_contacts_once(CellGrid* g) {
       for (int p = 0; p < 4; ++p) {
         const int pc = p == 0 ? 0 : (1 << (p - 1));  // cell code dx | dy << 1 | dz << 2 of 000, 001, 010, 100
         const int qc = 7 - pc;
-        auto cell = [&](int code) -> const Word* { return (code & 1 ? S : R)[code >> 1]; };
         bool any = false;
         for (int w = 0; w < n; ++w) {
           Word others_or = 0, others_and = ~Word{0};
           for (int c = 0; c < 8; ++c)
-            if (c != pc && c != qc) others_or |= cell(c)[w], others_and &= cell(c)[w];
-          m0[w] = cell(pc)[w] & cell(qc)[w] & ~others_or;     // free pair alone
-          m1[w] = ~cell(pc)[w] & ~cell(qc)[w] & others_and;   // rock pair alone
+            if (c != pc && c != qc) others_or |= cell[c][w], others_and &= cell[c][w];
+          m0[w] = cell[pc][w] & cell[qc][w] & ~others_or;     // free pair alone
+          m1[w] = ~cell[pc][w] & ~cell[qc][w] & others_and;   // rock pair alone
           any = any || m0[w] || m1[w];
         }
         if (!any) continue;
