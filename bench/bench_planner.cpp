@@ -3,7 +3,8 @@
 // feasible endpoint; per backend, 2 threads. Beside it: the distance transform alone against
 // scipy.ndimage.distance_transform_edt on the same mask (timed inside /usr/bin/python3, start-up
 // excluded; its process CPU time is reported too), and the CSQMI kernel's beams per second per
-// backend. Setup is excluded from timing.
+// backend; the global frontier memory's round (fold, give-up accounting, Dijkstra) alone on a small
+// and a 1 km box, same run. Setup is excluded from timing.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -100,8 +101,10 @@ std::unique_ptr<rt::Runtime> make_runtime(bool opencl, benchmark::State& state, 
 /// memory's give-up and stall rules are switched off: over the repeated rounds at the same start they
 /// would give up frontier after frontier, so the work per round would depend on the iteration count.
 /// Each round does what every round of a run does (fold, walls, frontier set, Dijkstra).
+/// `bounds_half_m` > 0: exploration bounds of +-bounds_half_m horizontally (+-20 m vertically) instead of
+/// the grid's box.
 void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric, int threads,
-                     GlobalFrontierMode memory = GlobalFrontierMode::Always) {
+                     GlobalFrontierMode memory = GlobalFrontierMode::Always, float bounds_half_m = 0.0f) {
   auto runtime = make_runtime(opencl, state, threads);
   if (!runtime) return;
   PlannerConfig cfg;
@@ -111,7 +114,8 @@ void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric
   cfg.global_frontiers.stall_rounds = std::numeric_limits<int>::max();
   Planner planner(*runtime, cfg);
   const CaveGrid& g = cave();
-  const Box bounds{g.spec.origin, g.spec.max_corner()};
+  const Box bounds = bounds_half_m > 0.0f ? Box{{-bounds_half_m, -bounds_half_m, -20.0f}, {bounds_half_m, bounds_half_m, 20.0f}}
+                                          : Box{g.spec.origin, g.spec.max_corner()};
   const State start = State::hover({0.0, 0.0, 0.0}, 0.3);
   PlanResult r = planner.plan(g.view(), bounds, start);  // warm-up: OpenCL program build
   for (auto _ : state) {
@@ -124,6 +128,43 @@ void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric
   state.counters["frontier_cells"] = static_cast<double>(r.frontier_cells);
   state.counters["plans_per_s"] = benchmark::Counter(1.0, benchmark::Counter::kIsIterationInvariantRate);
   state.SetLabel(runtime->describe());
+}
+
+/// One round of the global frontier memory as the planner runs it (fold, note_position, distance_at
+/// from 66 points around the vehicle), the cave grid moving 0.2 m along x per round over 4 m and
+/// back, so that every fold changes cells; bounds of +-bounds_half_m horizontally, +-20 m vertically
+/// (coarse cells aligned with the grid as in the small box). The per-round cost depends on the local
+/// grid and the map, not on the box.
+void BM_FrontierMemoryRound(benchmark::State& state, float bounds_half_m) {
+  FrontierMemoryConfig cfg;
+  cfg.give_up_rounds = 60000;  // no give-ups: the same work every round (see BM_PlanningStep)
+  cfg.stall_rounds = std::numeric_limits<int>::max();
+  FrontierMemory memory(cfg);
+  const CaveGrid& g = cave();
+  const Box bounds{{-bounds_half_m, -bounds_half_m, -20.0f}, {bounds_half_m, bounds_half_m, 20.0f}};
+  std::vector<Eigen::Vector3f> queries;
+  for (int k = 0; k < 66; ++k)
+    queries.emplace_back(2.0f * std::cos(0.0952f * static_cast<float>(k)), 2.0f * std::sin(0.0952f * static_cast<float>(k)), 0.0f);
+  auto round = [&](int k) {
+    GridView v = g.view();
+    const float dx = 0.2f * static_cast<float>(k % 40 < 20 ? k % 40 : 40 - k % 40);
+    v.spec.origin.x() += dx;
+    memory.update(v, bounds);
+    memory.note_position({dx, 0.0f, 0.0f});
+    std::vector<Eigen::Vector3f> q = queries;
+    for (auto& p : q) p.x() += dx;
+    return memory.distance_at(q);
+  };
+  for (int k = 0; k < 40; ++k) round(k);  // the map of every position
+  int k = 0;
+  for (auto _ : state) {
+    const std::vector<float> d = round(k++);
+    benchmark::DoNotOptimize(d.data());
+  }
+  state.counters["blocks"] = static_cast<double>(memory.block_count());
+  state.counters["memory_MiB"] = static_cast<double>(memory.memory_bytes()) / (1024.0 * 1024.0);
+  state.counters["frontiers"] = static_cast<double>(memory.frontier_count());
+  state.counters["region_cells"] = static_cast<double>(memory.spec().cell_count());
 }
 
 void BM_DistanceTransform(benchmark::State& state, int threads) {
@@ -219,6 +260,11 @@ BENCHMARK_CAPTURE(BM_PlanningStep, cpu_no_memory, false, FrontierMetric::Euclide
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu_no_memory_1thread, false, FrontierMetric::Euclidean, 1, GlobalFrontierMode::Off)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PlanningStep, cpu_bounds_1km, false, FrontierMetric::Euclidean, 2, GlobalFrontierMode::Always, 500.0f)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_FrontierMemoryRound, box_32m, 16.0f)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_FrontierMemoryRound, box_1km, 500.0f)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
