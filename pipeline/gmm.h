@@ -42,6 +42,10 @@ struct GaussianComponent {
 };
 static_assert(sizeof(GaussianComponent) == 10 * sizeof(float), "wire layout: 10 float32 per component");
 
+/// Largest |sum of weights - 1| of a stored mixture (float32 weights of up to thousands of
+/// components), the same for every reader (JSON, link, validate_gmm).
+inline constexpr double kWeightSumTolerance = 1e-4;
+
 /// A mixture in the world (or sensor) frame with the support size it was fitted on.
 struct Gmm {
   std::vector<GaussianComponent> components;

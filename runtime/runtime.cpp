@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
@@ -20,11 +21,14 @@ std::string lower(std::string_view s) {
   return out;
 }
 
-int parse_int_env(const char* name, const char* value) {
+/// An integer in [lo, hi], the range of the matching command-line option.
+int parse_int_env(const char* name, const char* value, long lo, long hi) {
   char* end = nullptr;
+  errno = 0;
   const long v = std::strtol(value, &end, 10);
-  if (end == value || *end != '\0' || v < -1 || v > 1 << 20)
-    throw std::invalid_argument(std::string(name) + "='" + value + "' is not a valid integer");
+  if (end == value || *end != '\0' || errno != 0 || v < lo || v > hi)
+    throw std::invalid_argument(std::string(name) + "='" + value + "' is not an integer in [" + std::to_string(lo) +
+                                ", " + std::to_string(hi) + "]");
   return static_cast<int>(v);
 }
 
@@ -51,8 +55,9 @@ std::string_view to_string(BackendKind k) { return k == BackendKind::Cpu ? "cpu"
 
 RuntimeOptions options_from_environment(RuntimeOptions base) {
   if (const char* b = std::getenv("GMMX_BACKEND"); b && *b) base.backend = parse_backend(b);
-  if (const char* d = std::getenv("GMMX_DEVICE"); d && *d) base.device = parse_int_env("GMMX_DEVICE", d);
-  if (const char* t = std::getenv("GMMX_THREADS"); t && *t) base.threads = parse_int_env("GMMX_THREADS", t);
+  if (const char* d = std::getenv("GMMX_DEVICE"); d && *d) base.device = parse_int_env("GMMX_DEVICE", d, -1, kMaxDevice);
+  if (const char* t = std::getenv("GMMX_THREADS"); t && *t) base.threads = parse_int_env("GMMX_THREADS", t, 0, kMaxThreads);
+  if (const char* r = std::getenv("GMMX_REQUIRE_OPENCL"); r && *r) base.strict = parse_int_env("GMMX_REQUIRE_OPENCL", r, 0, 1) == 1;
   return base;
 }
 

@@ -53,12 +53,20 @@ struct RuntimeOptions {
   BackendChoice backend = BackendChoice::Auto;
   int device = -1;     ///< -1: first GPU for auto, first device for opencl
   int threads = 0;     ///< <= 0: ThreadBudget::default_threads()
-  bool strict = false; ///< throw instead of falling back to the CPU (tests of the OpenCL path)
+  /// Throw instead of falling back to the CPU when the OpenCL backend that was asked for (opencl, a
+  /// --device, or the GPU auto found) is missing or fails (tests of the OpenCL path, CLI
+  /// --require-opencl / GMMX_REQUIRE_OPENCL=1). auto without a GPU still takes the CPU.
+  bool strict = false;
   bool quiet = false;  ///< suppress the fallback warning (it is still recorded in fallback_reason())
 };
 
-/// Overrides fields of base from GMMX_BACKEND, GMMX_DEVICE and GMMX_THREADS when they are set.
-/// Throws std::invalid_argument on a malformed value.
+/// Largest --device / GMMX_DEVICE index and --threads / GMMX_THREADS budget accepted.
+inline constexpr int kMaxDevice = 1024;
+inline constexpr int kMaxThreads = 1024;
+
+/// Overrides fields of base from GMMX_BACKEND, GMMX_DEVICE (-1..kMaxDevice), GMMX_THREADS
+/// (0..kMaxThreads, 0: the default) and GMMX_REQUIRE_OPENCL (0 or 1: strict) when they are set.
+/// Throws std::invalid_argument on a malformed or out-of-range value.
 RuntimeOptions options_from_environment(RuntimeOptions base = {});
 
 class ClContext;  // runtime/opencl_context.h; runtime-internal

@@ -62,6 +62,12 @@ Keyframe random_keyframe(std::mt19937& rng, int mo, int mf) {
   for (int i = 0; i < mf; ++i) k.free.components.push_back(random_component(rng));
   k.occupied.support = 12345;
   k.free.support = 678;
+  // Mixing weights sum to 1 (the decoders check it).
+  for (Gmm* g : {&k.occupied, &k.free}) {
+    double sum = 0.0;
+    for (const auto& c : g->components) sum += static_cast<double>(c.weight);
+    for (auto& c : g->components) c.weight = static_cast<float>(static_cast<double>(c.weight) / sum);
+  }
   return k;
 }
 

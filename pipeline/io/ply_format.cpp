@@ -52,6 +52,40 @@ double load_binary(Type t, const char* p, bool swap) {
 
 bool is_integer(Type t) { return t != Type::Float32 && t != Type::Float64; }
 
+/// The range of an integer type, for ascii values (which carry no width of their own).
+void integer_range(Type t, double* lo, double* hi) {
+  switch (t) {
+    case Type::Int8: *lo = -128.0, *hi = 127.0; return;
+    case Type::UInt8: *lo = 0.0, *hi = 255.0; return;
+    case Type::Int16: *lo = -32768.0, *hi = 32767.0; return;
+    case Type::UInt16: *lo = 0.0, *hi = 65535.0; return;
+    case Type::Int32: *lo = -2147483648.0, *hi = 2147483647.0; return;
+    default: *lo = 0.0, *hi = 4294967295.0; return;
+  }
+}
+
+const char* type_name(Type t) {
+  switch (t) {
+    case Type::Int8: return "char";
+    case Type::UInt8: return "uchar";
+    case Type::Int16: return "short";
+    case Type::UInt16: return "ushort";
+    case Type::Int32: return "int";
+    case Type::UInt32: return "uint";
+    case Type::Float32: return "float";
+    case Type::Float64: return "double";
+  }
+  return "?";
+}
+
+/// Fewest bytes a row of e can take: every binary scalar and list count at its size (lists may be
+/// empty), or 2 characters per ascii value (a digit and a separator).
+std::size_t min_row_bytes(const Element& e, Format f) {
+  std::size_t n = 0;
+  for (const auto& p : e.properties) n += f == Format::Ascii ? 2 : type_size(p.is_list ? p.count_type : p.type);
+  return n;
+}
+
 /// Cursor over the body: ascii tokens (with line numbers) or binary bytes.
 class Cursor {
  public:
@@ -69,11 +103,13 @@ class Cursor {
       if (b != end && *b == '+') ++b;
       const auto r = std::from_chars(b, end, v);
       if (r.ec != std::errc() || r.ptr != end)
-        fail(file_, "line " + std::to_string(line_) + ": '" + std::string(tok) + "' is not a number (element " +
+        fail(file_, "line " + std::to_string(line_) + ": '" + printable(tok) + "' is not a number (element " +
                         e.name + " row " + std::to_string(row) + ")");
-      if (is_integer(t) && (!std::isfinite(v) || v != std::floor(v)))
-        fail(file_, "line " + std::to_string(line_) + ": '" + std::string(tok) + "' is not an integer (element " +
-                        e.name + " row " + std::to_string(row) + ")");
+      double lo = 0.0, hi = 0.0;
+      if (is_integer(t)) integer_range(t, &lo, &hi);
+      if (is_integer(t) && (!std::isfinite(v) || v != std::floor(v) || v < lo || v > hi))
+        fail(file_, "line " + std::to_string(line_) + ": '" + printable(tok) + "' is not a " + type_name(t) +
+                        " (element " + e.name + " row " + std::to_string(row) + ")");
       return v;
     }
     const std::size_t n = type_size(t);
@@ -212,14 +248,14 @@ Header parse_header(std::string_view data, const std::string& file) {
       if (tok[1] == "ascii") h.format = Format::Ascii;
       else if (tok[1] == "binary_little_endian") h.format = Format::BinaryLittleEndian;
       else if (tok[1] == "binary_big_endian") h.format = Format::BinaryBigEndian;
-      else fail(file, where + "unknown format '" + std::string(tok[1]) + "'");
-      if (tok[2] != "1.0") fail(file, where + "unsupported PLY version '" + std::string(tok[2]) + "'");
+      else fail(file, where + "unknown format '" + printable(tok[1]) + "'");
+      if (tok[2] != "1.0") fail(file, where + "unsupported PLY version '" + printable(tok[2]) + "'");
       have_format = true;
     } else if (tok[0] == "element") {
       Element e;
       if (tok.size() != 3 || !parse_size(tok[2], &e.count))
         fail(file, where + "expected 'element <name> <count>'");
-      e.name = std::string(tok[1]);
+      e.name = printable(tok[1]);
       if (h.find(e.name) >= 0) fail(file, where + "element '" + e.name + "' declared twice");
       h.elements.push_back(std::move(e));
     } else if (tok[0] == "property") {
@@ -228,26 +264,32 @@ Header parse_header(std::string_view data, const std::string& file) {
       if (tok.size() >= 2 && tok[1] == "list") {
         if (tok.size() != 5) fail(file, where + "expected 'property list <count type> <item type> <name>'");
         p.is_list = true;
-        if (!parse_type(tok[2], &p.count_type)) fail(file, where + "unknown type '" + std::string(tok[2]) + "'");
+        if (!parse_type(tok[2], &p.count_type)) fail(file, where + "unknown type '" + printable(tok[2]) + "'");
         if (!is_integer(p.count_type)) fail(file, where + "list count type must be an integer type");
-        if (!parse_type(tok[3], &p.type)) fail(file, where + "unknown type '" + std::string(tok[3]) + "'");
-        p.name = std::string(tok[4]);
+        if (!parse_type(tok[3], &p.type)) fail(file, where + "unknown type '" + printable(tok[3]) + "'");
+        p.name = printable(tok[4]);
       } else {
         if (tok.size() != 3) fail(file, where + "expected 'property <type> <name>'");
-        if (!parse_type(tok[1], &p.type)) fail(file, where + "unknown type '" + std::string(tok[1]) + "'");
-        p.name = std::string(tok[2]);
+        if (!parse_type(tok[1], &p.type)) fail(file, where + "unknown type '" + printable(tok[1]) + "'");
+        p.name = printable(tok[2]);
       }
       Element& e = h.elements.back();
       if (e.find(p.name) >= 0) fail(file, where + "property '" + p.name + "' declared twice in element " + e.name);
       e.properties.push_back(std::move(p));
     } else {
-      fail(file, where + "unknown header keyword '" + std::string(tok[0]) + "'");
+      fail(file, where + "unknown header keyword '" + printable(tok[0]) + "'");
     }
   }
   if (!ended) fail(file, "header has no end_header line (file truncated?)");
   if (!have_format) fail(file, "header has no format line");
-  for (const auto& e : h.elements)
+  // Declared rows against the body's size (the last ascii value may end without a separator).
+  std::size_t body = data.size() - pos + (h.format == Format::Ascii ? 1 : 0);
+  for (const auto& e : h.elements) {
     if (e.count > 0 && e.properties.empty()) fail(file, "element " + e.name + " has rows but no properties");
+    const std::size_t row_bytes = min_row_bytes(e, h.format);
+    check_count(e.count, body, row_bytes, 0, nullptr, file, "rows of element " + e.name);
+    body -= e.count * row_bytes;
+  }
   h.body_offset = pos;
   return h;
 }
@@ -281,12 +323,13 @@ void read_body(std::string_view data, const Header& header, const std::string& f
           scalars[pi] = cur.next(p.type, e, row);
           continue;
         }
+        // An integer in the count type's range (ascii values are range-checked by the cursor).
         const double n = cur.next(p.count_type, e, row);
         if (n < 0) fail(file, "negative list length in element " + e.name + " row " + std::to_string(row));
         // Each item takes at least one byte (binary) or two characters (ascii), so a length larger
         // than the file is corrupt; checking here avoids a huge allocation before the read fails.
         if (n > static_cast<double>(data.size()))
-          fail(file, "list length " + std::to_string(static_cast<long long>(n)) + " in element " + e.name +
+          fail(file, "list length " + std::to_string(static_cast<std::uint64_t>(n)) + " in element " + e.name +
                          " row " + std::to_string(row) + " exceeds the file size");
         auto& items = lists[pi];
         items.resize(static_cast<std::size_t>(n));

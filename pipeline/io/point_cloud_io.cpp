@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -96,6 +97,22 @@ void require_finite(const PointCloud& cloud, const std::string& path) {
                      " has a non-finite coordinate; only PCD stores those (as no-return rows)");
 }
 
+constexpr std::size_t kUnbounded = std::numeric_limits<std::size_t>::max();
+/// A 3-byte LZF back reference copies at most 264 bytes: no LZF data expands more than 88 times.
+constexpr std::size_t kLzfMaxExpansion = 88;
+
+[[noreturn]] void fail_coordinate(const std::string& file, const char* what, std::size_t row) {
+  fail(file, std::string(what) + " " + std::to_string(row) + " has a coordinate beyond +-" +
+                 short_number(input_limits().max_coordinate_m) + " m (the input limit max_coordinate_m)");
+}
+
+/// An intensity as stored (float32): a finite value beyond the float range is corruption.
+float to_intensity(double v, const std::string& file, std::size_t row) {
+  if (std::isfinite(v) && std::abs(v) > static_cast<double>(std::numeric_limits<float>::max()))
+    fail(file, "point " + std::to_string(row) + " has an intensity beyond the float32 range");
+  return static_cast<float>(v);
+}
+
 // ------------------------------------------------------------------------------------------------
 // PCD
 // ------------------------------------------------------------------------------------------------
@@ -153,12 +170,12 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
     const std::string where = "header line " + std::to_string(lines.line_no()) + ": ";
     const auto tok = split_fields(line);
     if (tok.empty() || tok[0][0] == '#') continue;
-    const std::string key = std::string(tok[0]);
+    const std::string key = printable(tok[0]);
     auto sizes_of = [&](std::vector<std::size_t>* out) {
       out->clear();
       for (std::size_t i = 1; i < tok.size(); ++i) {
         std::size_t v = 0;
-        if (!parse_size(tok[i], &v)) fail(file, where + key + ": '" + std::string(tok[i]) + "' is not a count");
+        if (!parse_size(tok[i], &v)) fail(file, where + key + ": '" + printable(tok[i]) + "' is not a count");
         out->push_back(v);
       }
     };
@@ -170,7 +187,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
       fields.clear();
       for (std::size_t i = 1; i < tok.size(); ++i) {
         PcdField f;
-        f.name = std::string(tok[i]);
+        f.name = printable(tok[i]);
         if (f.name != "_")
           for (const auto& g : fields)
             if (g.name == f.name) fail(file, where + "field '" + f.name + "' listed twice");
@@ -184,7 +201,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
       types.clear();
       for (std::size_t i = 1; i < tok.size(); ++i) {
         if (tok[i].size() != 1 || (tok[i][0] != 'F' && tok[i][0] != 'I' && tok[i][0] != 'U'))
-          fail(file, where + "unknown field type '" + std::string(tok[i]) + "' (expected F, I or U)");
+          fail(file, where + "unknown field type '" + printable(tok[i]) + "' (expected F, I or U)");
         types.push_back(tok[i][0]);
       }
       have_type = true;
@@ -201,11 +218,11 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
       if (tok.size() != 8) fail(file, where + "VIEWPOINT needs 7 numbers (tx ty tz qw qx qy qz)");
       for (std::size_t i = 1; i < 8; ++i) {
         double v;
-        if (!parse_double(tok[i], &v)) fail(file, where + "VIEWPOINT value '" + std::string(tok[i]) + "' is not a number");
+        if (!parse_double(tok[i], &v)) fail(file, where + "VIEWPOINT value '" + printable(tok[i]) + "' is not a number");
       }
     } else if (key == "DATA") {
       if (tok.size() != 2) fail(file, where + "expected 'DATA ascii|binary|binary_compressed'");
-      encoding = std::string(tok[1]);
+      encoding = printable(tok[1]);
       if (encoding != "ascii" && encoding != "binary" && encoding != "binary_compressed")
         fail(file, where + "unknown DATA encoding '" + encoding + "'");
       break;
@@ -230,6 +247,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
   if (points != width * height)
     fail(file, "header declares POINTS " + std::to_string(points) + " but WIDTH*HEIGHT = " + std::to_string(width) +
                    "*" + std::to_string(height) + " = " + std::to_string(width * height));
+  check_count(points, kUnbounded, 0, input_limits().max_points, "max_points", file, "points");
 
   std::size_t point_size = 0, columns = 0;
   int ix = -1, iy = -1, iz = -1, ii = -1;
@@ -265,19 +283,27 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
   // Each row's x y z [intensity], as double, before the non-finite filter.
   std::vector<float> xyz;
   std::vector<float> inten;
+  std::size_t row_index = 0;
   auto keep = [&](double x, double y, double z, double in) {
+    const std::size_t row = row_index++;
     if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
       ++cloud.dropped_non_finite;  // PCD's no-return rows
       return;
     }
-    xyz.push_back(static_cast<float>(x));
-    xyz.push_back(static_cast<float>(y));
-    xyz.push_back(static_cast<float>(z));
-    if (with_intensity) inten.push_back(static_cast<float>(in));
+    float c[3];
+    if (!to_coordinate(x, &c[0]) || !to_coordinate(y, &c[1]) || !to_coordinate(z, &c[2])) fail_coordinate(file, "point", row);
+    xyz.insert(xyz.end(), c, c + 3);
+    if (with_intensity) inten.push_back(to_intensity(in, file, row));
   };
   const std::size_t body = lines.pos();
+  const std::size_t remaining = data.size() - body;
   if (encoding == "ascii") {
-    if (points > data.size()) fail(file, "declares " + std::to_string(points) + " points, more than the file could hold");
+    // A value takes at least 2 bytes (a digit and a separator, or the last line's end).
+    if (points > 0) {
+      check_count(columns, remaining + 1, 2, kUnbounded, nullptr, file, "values a point");
+      check_count(points, (remaining + 1) / (2 * columns), 1, kUnbounded, nullptr, file, "points of " +
+                  std::to_string(columns) + " values");
+    }
     xyz.reserve(points * 3);
     std::size_t row = 0;
     std::vector<double> vals(columns);
@@ -292,7 +318,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
                        " values, the header declares " + std::to_string(columns) + " per point");
       for (std::size_t c = 0; c < columns; ++c)
         if (!parse_double(tok[c], &vals[c]))
-          fail(file, "line " + std::to_string(lines.line_no()) + ": '" + std::string(tok[c]) + "' is not a number");
+          fail(file, "line " + std::to_string(lines.line_no()) + ": '" + printable(tok[c]) + "' is not a number");
       keep(vals[fields[static_cast<std::size_t>(ix)].column], vals[fields[static_cast<std::size_t>(iy)].column],
            vals[fields[static_cast<std::size_t>(iz)].column],
            with_intensity ? vals[fields[static_cast<std::size_t>(ii)].column] : 0.0);
@@ -330,6 +356,11 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
         fail(file, "binary_compressed uncompressed size " + std::to_string(usize) + " does not match " +
                        std::to_string(points) + " points of " + std::to_string(point_size) + " bytes (" +
                        std::to_string(need) + ")");
+      if (usize / kLzfMaxExpansion > csize)
+        fail(file, "binary_compressed: " + std::to_string(usize) + " uncompressed bytes cannot come from " +
+                       std::to_string(csize) + " compressed bytes (LZF expands at most " +
+                       std::to_string(kLzfMaxExpansion) + " times)");
+      check_count(need, kUnbounded, 0, input_limits().max_bytes, "max_bytes", file, "uncompressed bytes");
       decompressed = lzf_decompress(data.data() + body + 8, csize, need, file);
       base = decompressed.data();
       soa = true;
@@ -410,7 +441,7 @@ PointCloud read_ply(const std::string& data, const std::string& file) {
   for (int p : {px, py, pz, pi})
     if (p >= 0 && v.properties[static_cast<std::size_t>(p)].is_list)
       fail(file, "vertex property '" + v.properties[static_cast<std::size_t>(p)].name + "' is a list, expected a scalar");
-  if (v.count > data.size()) fail(file, "declares " + std::to_string(v.count) + " vertices, more than the file could hold");
+  check_count(v.count, kUnbounded, 0, input_limits().max_points, "max_points", file, "vertices");
   PointCloud cloud;
   cloud.points.resize(3, static_cast<Eigen::Index>(v.count));
   if (pi >= 0) cloud.intensity.resize(v.count);
@@ -421,9 +452,11 @@ PointCloud read_ply(const std::string& data, const std::string& file) {
                      z = s[static_cast<std::size_t>(pz)];
         if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))
           fail(file, "vertex " + std::to_string(row) + " has a non-finite coordinate (PLY has no no-return rows)");
-        cloud.points.col(static_cast<Eigen::Index>(row)) << static_cast<float>(x), static_cast<float>(y),
-            static_cast<float>(z);
-        if (pi >= 0) cloud.intensity[row] = static_cast<float>(s[static_cast<std::size_t>(pi)]);
+        float c[3];
+        if (!to_coordinate(x, &c[0]) || !to_coordinate(y, &c[1]) || !to_coordinate(z, &c[2]))
+          fail_coordinate(file, "vertex", row);
+        cloud.points.col(static_cast<Eigen::Index>(row)) << c[0], c[1], c[2];
+        if (pi >= 0) cloud.intensity[row] = to_intensity(s[static_cast<std::size_t>(pi)], file, row);
       });
   return cloud;
 }
@@ -470,14 +503,18 @@ PointCloud read_xyz(const std::string& data, const std::string& file) {
     if (tok.size() < 3)
       fail(file, "line " + std::to_string(lines.line_no()) + ": expected at least 3 numbers (x y z), found " +
                      std::to_string(tok.size()));
+    if (xyz.size() / 3 == input_limits().max_points)
+      fail(file, "more points than the input limit max_points = " + std::to_string(input_limits().max_points));
     double v[3];
     for (int c = 0; c < 3; ++c) {
       if (!parse_double(tok[static_cast<std::size_t>(c)], &v[c]))
-        fail(file, "line " + std::to_string(lines.line_no()) + ": '" + std::string(tok[static_cast<std::size_t>(c)]) +
+        fail(file, "line " + std::to_string(lines.line_no()) + ": '" + printable(tok[static_cast<std::size_t>(c)]) +
                        "' is not a number");
       if (!std::isfinite(v[c]))
         fail(file, "line " + std::to_string(lines.line_no()) + ": non-finite coordinate (XYZ has no no-return rows)");
-      xyz.push_back(static_cast<float>(v[c]));
+      float f = 0.0f;
+      if (!to_coordinate(v[c], &f)) fail_coordinate(file, "line", lines.line_no());
+      xyz.push_back(f);
     }
   }
   PointCloud cloud;
@@ -502,6 +539,7 @@ PointCloud read_kitti(const std::string& data, const std::string& file) {
     fail(file, "size " + std::to_string(data.size()) +
                    " bytes is not a multiple of 16 (float32 x y z intensity records): truncated?");
   const std::size_t n = data.size() / 16;
+  check_count(n, kUnbounded, 0, input_limits().max_points, "max_points", file, "points");
   PointCloud cloud;
   cloud.points.resize(3, static_cast<Eigen::Index>(n));
   cloud.intensity.resize(n);
@@ -510,6 +548,8 @@ PointCloud read_kitti(const std::string& data, const std::string& file) {
     std::memcpy(r, data.data() + 16 * i, 16);
     if (!std::isfinite(r[0]) || !std::isfinite(r[1]) || !std::isfinite(r[2]))
       fail(file, "record " + std::to_string(i) + " has a non-finite coordinate (KITTI .bin has no no-return rows)");
+    for (int a = 0; a < 3; ++a)
+      if (!is_coordinate(static_cast<double>(r[a]))) fail_coordinate(file, "record", i);
     cloud.points.col(static_cast<Eigen::Index>(i)) << r[0], r[1], r[2];
     cloud.intensity[i] = r[3];
   }
@@ -527,7 +567,7 @@ std::string write_kitti(const PointCloud& cloud) {
   return out;
 }
 
-std::string bz2_decompress(const std::string& in, const std::string& file) {
+std::string bz2_decompress_impl(const std::string& in, const std::string& file) {
   std::string out;
   std::size_t consumed = 0;
   // A .bz2 file may hold several concatenated streams (like `bzip2 -dc`, decode them all).
@@ -543,6 +583,11 @@ std::string bz2_decompress(const std::string& in, const std::string& file) {
       s.avail_out = sizeof(buf);
       rc = BZ2_bzDecompress(&s);
       out.append(buf, sizeof(buf) - s.avail_out);
+      if (out.size() > input_limits().max_bytes) {
+        BZ2_bzDecompressEnd(&s);
+        fail(file, "decompresses to more than the input limit max_bytes = " + std::to_string(input_limits().max_bytes) +
+                       " bytes");
+      }
       if (rc == BZ_OK && s.avail_in == 0 && s.avail_out != 0) {
         BZ2_bzDecompressEnd(&s);
         fail(file, "bzip2 data truncated");
@@ -571,6 +616,8 @@ std::string bz2_compress(const std::string& in, const std::string& file) {
 
 bool is_bzip2_path(const std::string& path) { return ends_with(lower(path), ".bz2"); }
 
+std::string bzip2_decompress(const std::string& data, const std::string& name) { return bz2_decompress_impl(data, name); }
+
 CloudFormat format_from_path(const std::string& path) {
   const std::string p = lower(strip_bz2(path));
   if (ends_with(p, ".pcd")) return CloudFormat::Pcd;
@@ -584,11 +631,14 @@ CloudFormat format_from_path(const std::string& path) {
 std::string read_file_bytes(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) fail(path, "cannot open file");
+  std::error_code ec;
+  if (const auto size = std::filesystem::file_size(path, ec); !ec)
+    check_count(static_cast<std::size_t>(size), kUnbounded, 0, input_limits().max_bytes, "max_bytes", path, "bytes");
   std::ostringstream ss;
   ss << f.rdbuf();
   if (f.bad()) fail(path, "read error");
   std::string data = std::move(ss).str();
-  return is_bzip2_path(path) ? bz2_decompress(data, path) : data;
+  return is_bzip2_path(path) ? bzip2_decompress(data, path) : data;
 }
 
 PointCloud parse_point_cloud(const std::string& data, CloudFormat format, const std::string& name) {
@@ -618,11 +668,15 @@ void write_point_cloud(const std::string& path, const PointCloud& cloud, PcdEnco
     case CloudFormat::KittiBin: data = write_kitti(cloud); break;
   }
   if (is_bzip2_path(path)) data = bz2_compress(data, path);
+  write_file_bytes(path, data);
+}
+
+void write_file_bytes(const std::string& path, const std::string& data) {
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
   if (!f) fail(path, "cannot open for writing");
   f.write(data.data(), static_cast<std::streamsize>(data.size()));
-  f.close();
-  if (!f) fail(path, "write failed");
+  f.close();  // the buffered bytes reach the file here: a full disk shows up on close
+  if (!f) fail(path, "write failed (disk full?)");
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -5,9 +5,13 @@
 // decompressed in memory with libbz2 and the inner extension decides. Every reader throws
 // io::FormatError that names the file and the problem; none reads past the data it validated.
 //
-// Non-finite coordinates (policy): PCD marks no-returns with NaN rows, so the PCD reader drops rows
-// with a NaN/Inf x, y or z and counts them in dropped_non_finite. PLY, XYZ and KITTI .bin have no
-// such convention, so a non-finite coordinate there is corruption: FormatError naming the row.
+// Sizes and values follow the input policy (pipeline/io/input_limits.h): counts are checked against
+// the bytes present and InputLimits before allocating, coordinates are converted to float32 and then
+// must be finite and within max_coordinate_m.
+// Non-finite coordinates: PCD marks no-returns with NaN rows, so the PCD reader drops rows whose x, y
+// or z is NaN/Inf in the file and counts them in dropped_non_finite (a finite value beyond the
+// coordinate limit is corruption, not a no-return). PLY, XYZ and KITTI .bin have no such
+// convention, so a non-finite coordinate there is corruption: FormatError naming the row.
 // Writers: PCD writes whatever it is given; the other writers refuse non-finite coordinates.
 // Details of every format, field and type rule: docs/simulation.md, "Point cloud files".
 
@@ -15,14 +19,10 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/io/input_limits.h"
 #include "pipeline/types.h"
 
 namespace gmmx::io {
-
-class FormatError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 enum class CloudFormat { Pcd, Ply, Xyz, KittiBin };
 
@@ -56,8 +56,18 @@ void write_point_cloud(const std::string& path, const PointCloud& cloud,
                        PcdEncoding pcd = PcdEncoding::Binary, PlyEncoding ply = PlyEncoding::BinaryLittleEndian);
 
 /// The file's bytes, bzip2-decompressed if the path ends in ".bz2". Throws FormatError naming the
-/// file if it cannot be read or decompressed. Shared with the mesh and pose readers.
+/// file if it cannot be read or decompressed, or if the file or its decompressed content is larger
+/// than input_limits().max_bytes (decompression stops there). Shared with the mesh and pose readers.
 std::string read_file_bytes(const std::string& path);
+
+/// Decompresses bzip2 data (one or more concatenated streams) held in memory; `name` labels errors.
+/// Throws FormatError for corrupt or truncated data and, once the output passes
+/// input_limits().max_bytes, stops and throws.
+std::string bzip2_decompress(const std::string& data, const std::string& name);
+
+/// Writes data to path (truncating), checking the result after the close: a full disk or any other
+/// failed write is a FormatError naming the file. Used by every writer of gmmx.
+void write_file_bytes(const std::string& path, const std::string& data);
 
 /// LZF (liblzf's format, as used by PCD binary_compressed). decompress throws FormatError (with
 /// `name` in the message) on any out-of-bounds back reference, truncated run or size mismatch.

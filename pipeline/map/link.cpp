@@ -13,6 +13,9 @@
 
 #include <Eigen/Geometry>
 
+#include "pipeline/io/input_limits.h"
+#include "pipeline/io/point_cloud_io.h"
+
 #if defined(__SSE4_2__)
 #include <nmmintrin.h>
 #endif
@@ -115,10 +118,18 @@ void check_size(std::size_t bytes, const char* what) {
 // ---------------------------------------------------------------------------------------------
 // Pose and component validation (shared by encoder and decoder, so every encoded message decodes).
 
+void check_translation(const Eigen::Vector3d& t, const std::string& what) {
+  for (int a = 0; a < 3; ++a)
+    if (!io::is_coordinate(t[a]))
+      fail(LinkError::Code::InvalidContent, what + " translation is beyond the input limit max_coordinate_m = " +
+                                                io::short_number(io::input_limits().max_coordinate_m) + " m");
+}
+
 void write_pose(Writer& w, const Pose& T_W_S, const char* what) {
   const Eigen::Matrix3d R = T_W_S.linear();
   const Eigen::Vector3d t = T_W_S.translation();
   if (!R.allFinite() || !t.allFinite()) fail(LinkError::Code::InvalidContent, std::string(what) + " pose is not finite");
+  check_translation(t, std::string(what) + " pose");
   if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > kRotationOrthonormalityTolerance || R.determinant() <= 0.0)
     fail(LinkError::Code::InvalidContent, std::string(what) + " pose is not a rigid transform");
   const Eigen::Quaterniond q = Eigen::Quaterniond(R).normalized();
@@ -139,6 +150,7 @@ Pose read_pose(Reader& r) {
   const double qw = r.f64(), qx = r.f64(), qy = r.f64(), qz = r.f64();
   Eigen::Quaterniond q(qw, qx, qy, qz);
   if (!t.allFinite() || !q.coeffs().allFinite()) fail(LinkError::Code::InvalidContent, "pose is not finite");
+  check_translation(t, "pose");
   if (std::abs(q.norm() - 1.0) > kQuaternionNormTolerance)
     fail(LinkError::Code::InvalidContent, "pose quaternion is not unit (|q| = " + std::to_string(q.norm()) + ")");
   q.normalize();
@@ -171,7 +183,18 @@ std::string component_problem(const GaussianComponent& c) {
   return {};
 }
 
+/// Empty if the mixture's counts and weights are within the input policy, else the reason.
+std::string gmm_problem(const Gmm& gmm) {
+  if (auto p = io::gmm_counts_problem(gmm.support, gmm.components.size()); !p.empty()) return p;
+  double sum = 0.0;
+  for (const auto& c : gmm.components) sum += static_cast<double>(c.weight);
+  if (!gmm.components.empty() && std::abs(sum - 1.0) > kWeightSumTolerance)
+    return "weights sum to " + std::to_string(sum) + ", not 1";
+  return {};
+}
+
 void write_components(Writer& w, const Gmm& gmm, const char* which) {
+  if (auto p = gmm_problem(gmm); !p.empty()) fail(LinkError::Code::InvalidContent, std::string(which) + " GMM: " + p);
   for (std::size_t m = 0; m < gmm.components.size(); ++m) {
     const auto& c = gmm.components[m];
     if (auto p = component_problem(c); !p.empty())
@@ -183,6 +206,8 @@ void write_components(Writer& w, const Gmm& gmm, const char* which) {
 }
 
 void read_components(Reader& r, std::uint32_t count, Gmm& gmm, const char* which) {
+  if (auto p = io::gmm_counts_problem(gmm.support, count); !p.empty())
+    fail(LinkError::Code::InvalidContent, std::string(which) + " GMM: " + p);
   gmm.components.resize(count);
   for (std::uint32_t m = 0; m < count; ++m) {
     auto& c = gmm.components[m];
@@ -192,6 +217,7 @@ void read_components(Reader& r, std::uint32_t count, Gmm& gmm, const char* which
     if (auto p = component_problem(c); !p.empty())
       fail(LinkError::Code::InvalidContent, std::string(which) + " component " + std::to_string(m) + ": " + p);
   }
+  if (auto p = gmm_problem(gmm); !p.empty()) fail(LinkError::Code::InvalidContent, std::string(which) + " GMM: " + p);
 }
 
 /// Common decoder prologue: header, exact size, CRC. Returns a reader positioned after the header.
@@ -496,15 +522,13 @@ void save_map(const std::string& path, std::span<const Keyframe> keyframes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) throw std::runtime_error("save_map: cannot open " + path + " for writing");
   for (const auto& m : messages) out.write(reinterpret_cast<const char*>(m.data()), static_cast<std::streamsize>(m.size()));
-  out.flush();
-  if (!out) throw std::runtime_error("save_map: writing " + path + " failed");
+  out.close();  // buffered bytes reach the file here: a full disk shows up on close
+  if (!out) throw std::runtime_error("save_map: writing " + path + " failed (disk full?)");
 }
 
 std::vector<Keyframe> load_map(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("load_map: cannot open " + path);
-  std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) throw std::runtime_error("load_map: reading " + path + " failed");
+  const std::string data = io::read_file_bytes(path);  // bounded by input_limits().max_bytes
+  const std::span<const std::uint8_t> bytes(reinterpret_cast<const std::uint8_t*>(data.data()), data.size());
   std::vector<Keyframe> keyframes;
   try {
     const auto spans = split_messages(bytes);

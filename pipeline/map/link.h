@@ -32,8 +32,11 @@
 // other than 1 (UnknownVersion), an unknown kind (UnknownKind), a declared length above
 // kMaxMessageBytes (Oversized), a declared length that does not match the payload's counts or the
 // span's size (LengthMismatch), a CRC mismatch (CrcMismatch), and content that no encoder writes
-// (InvalidContent): NaN/Inf anywhere, a non-unit quaternion, weights outside [0, 1], covariances
-// that are not symmetric positive definite, a non-positive resolution.
+// (InvalidContent): NaN/Inf anywhere, a non-unit quaternion, a translation beyond the input
+// limit max_coordinate_m, weights outside [0, 1] or not summing to 1 (within kWeightSumTolerance),
+// covariances that are not symmetric positive definite, a non-positive resolution, and GMM counts
+// outside the input policy (pipeline/io/input_limits.h: more than max_components components, a
+// support above max_points, components with support 0), checked before the components are read.
 
 #include <cstddef>
 #include <cstdint>

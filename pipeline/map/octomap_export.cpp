@@ -2,6 +2,7 @@
 #include "pipeline/map/octomap_export.h"
 
 #include <filesystem>
+#include <fstream>
 #include <stdexcept>
 
 #include <octomap/OcTree.h>
@@ -29,8 +30,13 @@ std::size_t write_octomap(const std::string& path, const GridView& grid, const S
         ++leaves;
       }
   tree.updateInnerOccupancy();
-  const bool ok = ext == ".ot" ? tree.write(path) : tree.writeBinary(path);
-  if (!ok) throw std::runtime_error("write_octomap: cannot write " + path);
+  // Written through our own stream: OcTree::write(filename) returns true even when the stream
+  // failed (a full disk), so the result is checked after the close.
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  if (!f) throw std::runtime_error("write_octomap: cannot open " + path + " for writing");
+  const bool ok = ext == ".ot" ? tree.write(f) : tree.writeBinary(f);
+  f.close();
+  if (!ok || !f) throw std::runtime_error("write_octomap: writing " + path + " failed (disk full?)");
   return leaves;
 }
 

@@ -14,6 +14,7 @@ void ReconstructionOptions::validate() const {
   if (!std::isfinite(sample_ratio) || sample_ratio < 0.0)
     throw std::invalid_argument("ReconstructionOptions: sample_ratio must be finite and >= 0");
   if (!std::isfinite(max_range_m)) throw std::invalid_argument("ReconstructionOptions: max_range_m must be finite");
+  if (max_samples == 0) throw std::invalid_argument("ReconstructionOptions: max_samples must be positive");
 }
 
 namespace {
@@ -34,6 +35,14 @@ ReconstructionStats trace_sources(rt::Runtime& runtime, std::span<const TraceSou
   std::vector<std::vector<std::uint32_t>> counts;
   sources.reserve(2 * keyframes.size());
   counts.reserve(2 * keyframes.size());
+  // The requested total first, for the one thinning factor that keeps it within max_samples.
+  double requested = 0.0;
+  for (const auto& k : keyframes)
+    for (const Gmm* g : {k.occupied, k.free})
+      for (const auto& c : g->components)
+        requested += static_cast<double>(c.weight) * static_cast<double>(g->support) * options.sample_ratio;
+  const double max_samples = static_cast<double>(options.max_samples);
+  if (requested > max_samples) stats.thinning = max_samples / requested;
   for (const auto& k : keyframes) {
     for (int f = 0; f < 2; ++f) {
       const Gmm& g = f ? *k.free : *k.occupied;
@@ -43,7 +52,8 @@ ReconstructionStats trace_sources(rt::Runtime& runtime, std::span<const TraceSou
       double total = 0.0;
       masses.reserve(g.size());
       for (const auto& c : g.components) {
-        const double m = static_cast<double>(c.weight) * static_cast<double>(g.support) * options.sample_ratio;
+        const double m =
+            static_cast<double>(c.weight) * static_cast<double>(g.support) * options.sample_ratio * stats.thinning;
         masses.push_back(m);
         total += m;
       }

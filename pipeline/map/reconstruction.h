@@ -7,7 +7,7 @@
 // How many samples: a mixture fitted on N points is resampled with sample_ratio * N points (the
 // paper resamples as many points as were fitted), so a component m of a keyframe gets about
 // sample_ratio * pi_m * N samples (largest-remainder apportionment over the selected components,
-// pipeline/map/gmm_sampling.h). The samples of a component are a pure function of (seed, keyframe
+// pipeline/map/gmm_sampling.h), all thinned by one factor when their sum exceeds max_samples. The samples of a component are a pure function of (seed, keyframe
 // id, G or F, component index): reconstructing the same region twice gives the same grid, on every
 // backend.
 
@@ -31,8 +31,13 @@ struct ReconstructionOptions {
   /// Rays longer than this are cut there and become free rays (OctoMap's maxrange); <= 0: no cut.
   /// Off by default: samples of G lie within about r_max of their origin by construction.
   float max_range_m = -1.0f;
+  /// Most samples one call draws, over all its mixtures (2^26, about 2300 VLP-16 scans' worth, a few
+  /// seconds of ray tracing). A larger request is thinned uniformly: every mixture's
+  /// sample_ratio * N is scaled by max_samples / requested, so a map that claims more points than
+  /// are plausible (supports are only capped per mixture, by the input policy) answers in bounded time.
+  std::size_t max_samples = std::size_t{1} << 26;
 
-  /// Throws std::invalid_argument on a negative or non-finite ratio.
+  /// Throws std::invalid_argument on a negative or non-finite ratio or max_samples = 0.
   void validate() const;
 };
 
@@ -43,6 +48,7 @@ struct ReconstructionStats {
   std::size_t samples_free = 0;
   std::size_t cells_free = 0;      ///< cell updates of the ray tracing (runtime/raytrace.h)
   std::size_t cells_occupied = 0;
+  double thinning = 1.0;           ///< factor max_samples applied to the requested samples (1: none)
 };
 
 /// Fills the novel boxes of a recenter (LocalGrid::recenter's result) from GmmMap::submap of their

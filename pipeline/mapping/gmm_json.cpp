@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 
+#include "pipeline/io/point_cloud_io.h"
 #include "pipeline/mapping/gmm_ops.h"
 
 namespace gmmx::mapping {
@@ -72,6 +73,7 @@ Gmm gmm_from_json(const json& j, const std::string& where) {
   g.support = support.get<std::uint64_t>();
   const json& comps = field(j, "components", where);
   if (!comps.is_array()) fail(where + ".components", "expected an array");
+  if (auto p = io::gmm_counts_problem(g.support, comps.size()); !p.empty()) fail(where, p);
   for (std::size_t m = 0; m < comps.size(); ++m) {
     const std::string w = where + ".components[" + std::to_string(m) + "]";
     GaussianComponent c{};
@@ -82,7 +84,6 @@ Gmm gmm_from_json(const json& j, const std::string& where) {
     for (int i = 0; i < 6; ++i) c.cov[i] = static_cast<float>(cov[static_cast<std::size_t>(i)]);
     g.components.push_back(c);
   }
-  if (!g.components.empty() && g.support == 0) fail(where + ".support", "0 with components present");
   try {
     validate_gmm(g, where);
   } catch (const std::invalid_argument& e) {
@@ -113,6 +114,10 @@ Keyframe keyframe_from_json(const json& j) {
   k.T_W_S = Pose::Identity();
   k.T_W_S.linear() = quat.toRotationMatrix();
   k.T_W_S.translation() = Eigen::Vector3d(t[0], t[1], t[2]);
+  for (int a = 0; a < 3; ++a)
+    if (!io::is_coordinate(t[static_cast<std::size_t>(a)]))
+      fail("keyframe.T_W_S.translation", "beyond the input limit max_coordinate_m = " +
+                                             io::short_number(io::input_limits().max_coordinate_m) + " m");
   k.occupied = gmm_from_json(field(j, "occupied", "keyframe"), "keyframe.occupied");
   k.free = gmm_from_json(field(j, "free", "keyframe"), "keyframe.free");
   return k;
@@ -120,19 +125,26 @@ Keyframe keyframe_from_json(const json& j) {
 
 void write_keyframe_json(const std::string& path, const Keyframe& keyframe, const json& fit) {
   json j = keyframe_to_json(keyframe);
+  // Refuse what the reader would refuse (JSON has no NaN: nlohmann writes null for it).
+  try {
+    (void)keyframe_from_json(j);
+  } catch (const GmmJsonError& e) {
+    throw std::invalid_argument("write_keyframe_json: " + path + ": " + e.what());
+  }
   if (!fit.is_null()) j["fit"] = fit;
-  std::ofstream f(path);
-  if (!f) throw std::runtime_error("cannot write " + path);
-  f << j.dump(2) << "\n";
-  if (!f) throw std::runtime_error("error writing " + path);
+  io::write_file_bytes(path, j.dump(2) + "\n");
 }
 
 Keyframe read_keyframe_json(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw std::runtime_error("cannot read " + path);
+  std::string text;
+  try {
+    text = io::read_file_bytes(path);  // bounded by input_limits().max_bytes
+  } catch (const io::FormatError& e) {
+    throw std::runtime_error(e.what());
+  }
   json j;
   try {
-    j = json::parse(f);
+    j = json::parse(text);
   } catch (const json::exception& e) {
     throw GmmJsonError(path + ": not valid JSON: " + e.what());
   }

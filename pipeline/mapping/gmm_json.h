@@ -30,15 +30,18 @@ nlohmann::json keyframe_to_json(const Keyframe& keyframe);
 nlohmann::json gmm_to_json(const Gmm& gmm);
 
 /// Validates everything: format and version, field types and sizes, finite values, weights in
-/// [0, 1] summing to 1, SPD covariances, a unit quaternion (within 1e-6; renormalised). Throws
-/// GmmJsonError.
+/// [0, 1] summing to 1, SPD covariances, a unit quaternion (within 1e-6; renormalised), and the
+/// input policy (pipeline/io/input_limits.h): component counts and supports within InputLimits,
+/// translations within max_coordinate_m. Throws GmmJsonError.
 Keyframe keyframe_from_json(const nlohmann::json& j);
 Gmm gmm_from_json(const nlohmann::json& j, const std::string& where = "gmm");
 
 /// Writes keyframe_to_json(keyframe), plus `fit` if it is not null, to path (2-space indent).
-/// Throws std::runtime_error if the file cannot be written.
+/// Throws std::invalid_argument for a keyframe keyframe_from_json would refuse, io::FormatError
+/// (naming the file) if the file cannot be written.
 void write_keyframe_json(const std::string& path, const Keyframe& keyframe, const nlohmann::json& fit = nullptr);
-/// Throws GmmJsonError (parse errors included) or std::runtime_error if the file cannot be read.
+/// Throws GmmJsonError (parse errors included) or std::runtime_error if the file cannot be read or
+/// is larger than input_limits().max_bytes.
 Keyframe read_keyframe_json(const std::string& path);
 
 }  // namespace gmmx::mapping

@@ -65,7 +65,7 @@ void validate_gmm(const Gmm& gmm, const std::string& what) {
     if (!covariance_is_spd(c)) throw std::invalid_argument(where + "covariance is not symmetric positive definite");
     sum += static_cast<double>(c.weight);
   }
-  if (!gmm.empty() && std::abs(sum - 1.0) > 1e-4)
+  if (!gmm.empty() && std::abs(sum - 1.0) > kWeightSumTolerance)
     throw std::invalid_argument(what + ": weights sum to " + std::to_string(sum) + ", not 1");
 }
 

@@ -21,6 +21,13 @@ using io::FormatError;
 /// A finite number filling the whole field (pose files and times have no NaN).
 bool parse_double(std::string_view s, double* v) { return io::parse_double(s, v) && std::isfinite(*v); }
 
+void check_translation(const Pose& T, const std::string& name, const std::string& where) {
+  for (int a = 0; a < 3; ++a)
+    if (!io::is_coordinate(T.translation()[a]))
+      fail(name, where + "translation beyond +-" + io::short_number(io::input_limits().max_coordinate_m) +
+                     " m (the input limit max_coordinate_m)");
+}
+
 /// Calls fn(line_no, fields) for every non-blank, non-comment line.
 template <class F>
 void for_each_line(const std::string& data, F&& fn) {
@@ -70,7 +77,7 @@ std::vector<StampedPose> parse_poses(const std::string& data, const std::string&
     double v[12];
     for (std::size_t i = 0; i < want; ++i)
       if (!parse_double(tok[i], &v[i]))
-        fail(name, where + "field " + std::to_string(i + 1) + " '" + std::string(tok[i]) + "' is not a finite number");
+        fail(name, where + "field " + std::to_string(i + 1) + " '" + io::printable(tok[i]) + "' is not a finite number");
     StampedPose p;
     if (fmt == PoseFormat::Kitti) {
       Eigen::Matrix3d R;
@@ -83,6 +90,7 @@ std::vector<StampedPose> parse_poses(const std::string& data, const std::string&
       const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
       p.T_W_S.linear() = svd.matrixU() * svd.matrixV().transpose();
       p.T_W_S.translation() << v[3], v[7], v[11];
+      check_translation(p.T_W_S, name, where);
       p.t_s = static_cast<double>(out.size()) / opt.rate_hz;
     } else {
       Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);  // w, x, y, z
@@ -91,6 +99,7 @@ std::vector<StampedPose> parse_poses(const std::string& data, const std::string&
       q.normalize();
       p.T_W_S.linear() = q.toRotationMatrix();
       p.T_W_S.translation() << v[1], v[2], v[3];
+      check_translation(p.T_W_S, name, where);
       p.t_s = v[0];
       if (!out.empty() && p.t_s < out.back().t_s)
         fail(name, where + "time " + std::to_string(p.t_s) + " is before the previous line's " +
@@ -149,10 +158,7 @@ void write_poses(const std::string& path, const std::vector<StampedPose>& poses,
     }
     out += '\n';
   }
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) fail(path, "cannot open for writing");
-  f << out;
-  if (!f) fail(path, "write failed");
+  io::write_file_bytes(path, out);
 }
 
 std::vector<std::string> list_scans(const std::string& dir_or_list) {
@@ -184,8 +190,8 @@ std::vector<std::string> list_scans(const std::string& dir_or_list) {
     fs::path p(line);
     if (p.is_relative()) p = base / p;
     if (!has_cloud_extension(p))
-      fail(dir_or_list, "line " + std::to_string(line_no) + ": '" + line + "' is not a point cloud file name");
-    if (!fs::is_regular_file(p, ec)) fail(dir_or_list, "line " + std::to_string(line_no) + ": '" + p.string() + "' does not exist");
+      fail(dir_or_list, "line " + std::to_string(line_no) + ": '" + io::printable(line) + "' is not a point cloud file name");
+    if (!fs::is_regular_file(p, ec)) fail(dir_or_list, "line " + std::to_string(line_no) + ": '" + io::printable(p.string()) + "' does not exist");
     files.push_back(p.string());
   }
   if (files.empty()) fail(dir_or_list, "the scan list is empty");

@@ -2,6 +2,8 @@
 
 #include <Random123/philox.h>
 
+#include "pipeline/io/input_limits.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -18,6 +20,12 @@ void LidarConfig::validate() const {
   auto bad = [](const std::string& what) { throw std::invalid_argument("LidarConfig: " + what); };
   if (beams < 1 || beams > 4096) bad("beams must be in 1..4096");
   if (azimuth_samples < 1 || azimuth_samples > 1 << 20) bad("azimuth_samples must be in 1..2^20");
+  // A scan holds at most input_limits().max_points points (the readers' limit), and rays() is an int.
+  const auto rays = static_cast<std::uint64_t>(beams) * static_cast<std::uint64_t>(azimuth_samples);
+  if (rays > io::input_limits().max_points)
+    bad(std::to_string(beams) + " beams x " + std::to_string(azimuth_samples) + " azimuth samples = " +
+        std::to_string(rays) + " rays a scan, more than the input limit max_points = " +
+        std::to_string(io::input_limits().max_points));
   if (!std::isfinite(elevation_min_deg) || !std::isfinite(elevation_max_deg) || elevation_min_deg < -90.0 ||
       elevation_max_deg > 90.0 || elevation_max_deg < elevation_min_deg)
     bad("need -90 <= elevation_min_deg <= elevation_max_deg <= 90");
@@ -25,7 +33,9 @@ void LidarConfig::validate() const {
   if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) bad("rate_hz must be positive");
   if (!(max_range_m > 0.0f) || !std::isfinite(max_range_m)) bad("max_range_m must be positive and finite");
   if (!(min_range_m >= 0.0f) || !(min_range_m < max_range_m)) bad("need 0 <= min_range_m < max_range_m");
-  if (!(range_noise_std_m >= 0.0f) || !std::isfinite(range_noise_std_m)) bad("range_noise_std_m must be >= 0");
+  // Noise beyond the range itself is meaningless and lets ranges overflow to infinity.
+  if (!(range_noise_std_m >= 0.0f) || !(range_noise_std_m <= max_range_m))
+    bad("range_noise_std_m must be in [0, max_range_m]");
 }
 
 Lidar::Lidar(const LidarConfig& config) : config_(config) {

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <string_view>
 #include <unordered_map>
 #include <vector>
@@ -38,10 +39,30 @@ bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-/// Growable builder used by both readers.
+[[noreturn]] void fail_coordinate(const std::string& file, const std::string& what) {
+  fail(file, what + " has a coordinate beyond +-" + io::short_number(io::input_limits().max_coordinate_m) +
+                 " m (the input limit max_coordinate_m)");
+}
+
+/// Growable builder used by both readers; vertices and triangles are counted against max_points as
+/// they come (a fan of long faces makes more triangles than the file has lines).
 struct Builder {
+  explicit Builder(const std::string& name) : name_(name) {}
   std::vector<float> v;
   std::vector<std::uint32_t> t;
+  void vertex(const float c[3]) {
+    if (v.size() / 3 == io::input_limits().max_points) over("vertices");
+    v.insert(v.end(), c, c + 3);
+  }
+  void triangle(std::uint32_t a, std::uint32_t b, std::uint32_t c) {
+    if (t.size() / 3 == io::input_limits().max_points) over("triangles");
+    t.insert(t.end(), {a, b, c});
+  }
+  [[noreturn]] void over(const char* what) const {
+    fail(name_, std::string("more ") + what + " than the input limit max_points = " +
+                    std::to_string(io::input_limits().max_points));
+  }
+  const std::string& name_;
   TriangleMesh finish() {
     TriangleMesh m;
     m.vertices = Eigen::Map<const Eigen::Matrix3Xf>(v.data(), 3, static_cast<Eigen::Index>(v.size() / 3));
@@ -154,7 +175,7 @@ TriangleMesh box_mesh(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi) {
 }
 
 TriangleMesh parse_obj(const std::string& data, const std::string& name) {
-  Builder b;
+  Builder b(name);
   std::size_t pos = 0, line_no = 0;
   std::vector<std::uint32_t> corners;
   while (pos < data.size()) {
@@ -171,13 +192,15 @@ TriangleMesh parse_obj(const std::string& data, const std::string& name) {
     if (tok[0] == "v") {
       if (tok.size() < 4 || tok.size() > 7)  // x y z [w] or x y z r g b (vertex colours)
         fail(name, where + "a vertex needs 3 coordinates ('v x y z')");
+      float xyz[3];
       for (int k = 1; k <= 3; ++k) {
         double c = 0.0;
         if (!io::parse_double(tok[static_cast<std::size_t>(k)], &c))
-          fail(name, where + "'" + std::string(tok[static_cast<std::size_t>(k)]) + "' is not a number");
+          fail(name, where + "'" + io::printable(tok[static_cast<std::size_t>(k)]) + "' is not a number");
         if (!std::isfinite(c)) fail(name, where + "non-finite vertex coordinate");
-        b.v.push_back(static_cast<float>(c));
+        if (!io::to_coordinate(c, &xyz[k - 1])) fail_coordinate(name, where + "vertex");
       }
+      b.vertex(xyz);
     } else if (tok[0] == "f") {
       if (tok.size() < 4) fail(name, where + "a face needs at least 3 corners, found " + std::to_string(tok.size() - 1));
       corners.clear();
@@ -186,7 +209,7 @@ TriangleMesh parse_obj(const std::string& data, const std::string& name) {
         // i, i/t, i//n, i/t/n: the vertex index is before the first slash.
         const std::string_view c = tok[k].substr(0, tok[k].find('/'));
         long long idx = 0;
-        if (!parse_long(c, &idx)) fail(name, where + "bad face corner '" + std::string(tok[k]) + "'");
+        if (!parse_long(c, &idx)) fail(name, where + "bad face corner '" + io::printable(tok[k]) + "'");
         // The texture and normal parts are ignored but must be integers (or empty) if present.
         std::string_view rest = c.size() < tok[k].size() ? tok[k].substr(c.size() + 1) : std::string_view();
         for (int part = 0; part < 2 && !rest.empty(); ++part) {
@@ -194,11 +217,11 @@ TriangleMesh parse_obj(const std::string& data, const std::string& name) {
           const std::string_view item = rest.substr(0, slash);
           long long ignored = 0;
           if (!item.empty() && !parse_long(item, &ignored))
-            fail(name, where + "bad face corner '" + std::string(tok[k]) + "'");
+            fail(name, where + "bad face corner '" + io::printable(tok[k]) + "'");
           if (slash == std::string_view::npos) break;
           rest = rest.substr(slash + 1);
           if (part == 1 || rest.find('/') != std::string_view::npos)
-            fail(name, where + "bad face corner '" + std::string(tok[k]) + "' (more than v/vt/vn)");
+            fail(name, where + "bad face corner '" + io::printable(tok[k]) + "' (more than v/vt/vn)");
         }
         if (idx == 0) fail(name, where + "face index 0 (OBJ indices start at 1)");
         const long long resolved = idx > 0 ? idx - 1 : nv + idx;  // negative: relative to the end
@@ -207,13 +230,9 @@ TriangleMesh parse_obj(const std::string& data, const std::string& name) {
                          std::to_string(nv) + " so far)");
         corners.push_back(static_cast<std::uint32_t>(resolved));
       }
-      for (std::size_t k = 1; k + 1 < corners.size(); ++k) {  // fan triangulation
-        b.t.push_back(corners[0]);
-        b.t.push_back(corners[k]);
-        b.t.push_back(corners[k + 1]);
-      }
+      for (std::size_t k = 1; k + 1 < corners.size(); ++k) b.triangle(corners[0], corners[k], corners[k + 1]);  // fan
     } else if (!is_ignored_obj_keyword(tok[0])) {
-      fail(name, where + "unknown OBJ keyword '" + std::string(tok[0]) + "'");
+      fail(name, where + "unknown OBJ keyword '" + io::printable(tok[0]) + "'");
     }
   }
   return b.finish();
@@ -237,8 +256,9 @@ TriangleMesh parse_ply_mesh(const std::string& data, const std::string& name) {
     if (pf < 0 || !fel.properties[static_cast<std::size_t>(pf)].is_list)
       fail(name, "the face element needs a list property vertex_indices");
   }
-  if (vel.count > data.size()) fail(name, "declares more vertices than the file could hold");
-  Builder b;
+  io::check_count(vel.count, std::numeric_limits<std::size_t>::max(), 0, io::input_limits().max_points, "max_points", name,
+                  "vertices");
+  Builder b(name);
   b.v.reserve(vel.count * 3);
   const std::size_t nv = vel.count;
   io::ply::read_body(
@@ -246,11 +266,13 @@ TriangleMesh parse_ply_mesh(const std::string& data, const std::string& name) {
       [&](std::size_t e) { return static_cast<int>(e) == ve || static_cast<int>(e) == fe; },
       [&](std::size_t e, std::size_t row, const std::vector<double>& s, const std::vector<std::vector<double>>& lists) {
         if (static_cast<int>(e) == ve) {
-          for (int p : {px, py, pz}) {
-            const double c = s[static_cast<std::size_t>(p)];
+          float xyz[3];
+          for (int a = 0; a < 3; ++a) {
+            const double c = s[static_cast<std::size_t>(a == 0 ? px : a == 1 ? py : pz)];
             if (!std::isfinite(c)) fail(name, "vertex " + std::to_string(row) + " has a non-finite coordinate");
-            b.v.push_back(static_cast<float>(c));
+            if (!io::to_coordinate(c, &xyz[a])) fail_coordinate(name, "vertex " + std::to_string(row));
           }
+          b.vertex(xyz);
           return;
         }
         const auto& idx = lists[static_cast<std::size_t>(pf)];
@@ -259,11 +281,9 @@ TriangleMesh parse_ply_mesh(const std::string& data, const std::string& name) {
           if (i < 0 || i >= static_cast<double>(nv) || i != std::floor(i))
             fail(name, "face " + std::to_string(row) + " uses vertex index " + std::to_string(i) + " of " +
                            std::to_string(nv));
-        for (std::size_t k = 1; k + 1 < idx.size(); ++k) {
-          b.t.push_back(static_cast<std::uint32_t>(idx[0]));
-          b.t.push_back(static_cast<std::uint32_t>(idx[k]));
-          b.t.push_back(static_cast<std::uint32_t>(idx[k + 1]));
-        }
+        for (std::size_t k = 1; k + 1 < idx.size(); ++k)
+          b.triangle(static_cast<std::uint32_t>(idx[0]), static_cast<std::uint32_t>(idx[k]),
+                     static_cast<std::uint32_t>(idx[k + 1]));
       });
   return b.finish();
 }
@@ -277,14 +297,6 @@ TriangleMesh read_mesh(const std::string& path) {
 }
 
 namespace {
-void write_all(const std::string& path, const std::string& data) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) fail(path, "cannot open for writing");
-  f.write(data.data(), static_cast<std::streamsize>(data.size()));
-  f.close();
-  if (!f) fail(path, "write failed");
-}
-
 void append_float(std::string* out, float v) {
   char buf[64];
   const auto r = std::to_chars(buf, buf + sizeof(buf), v);
@@ -307,7 +319,7 @@ void write_obj(const std::string& path, const TriangleMesh& mesh) {
   for (Eigen::Index t = 0; t < mesh.triangles.cols(); ++t)
     out += "f " + std::to_string(mesh.triangles(0, t) + 1) + ' ' + std::to_string(mesh.triangles(1, t) + 1) + ' ' +
            std::to_string(mesh.triangles(2, t) + 1) + '\n';
-  write_all(path, out);
+  io::write_file_bytes(path, out);
 }
 
 void write_ply_mesh(const std::string& path, const TriangleMesh& mesh, io::PlyEncoding enc) {
@@ -345,7 +357,7 @@ void write_ply_mesh(const std::string& path, const TriangleMesh& mesh, io::PlyEn
       for (int k = 0; k < 3; ++k) bin(mesh.triangles(k, t));
     }
   }
-  write_all(path, out);
+  io::write_file_bytes(path, out);
 }
 
 void write_mesh(const std::string& path, const TriangleMesh& mesh) {

@@ -20,9 +20,10 @@ struct Globals {
   int threads = 0;
   bool profile = false;
   bool quiet = false;
+  bool require_opencl = false;  ///< --require-opencl: no CPU fallback from a requested OpenCL backend
 
-  /// Runtime options from the flags, with GMMX_BACKEND / GMMX_DEVICE / GMMX_THREADS filling what
-  /// the flags left at their defaults.
+  /// Runtime options from the flags, with GMMX_BACKEND / GMMX_DEVICE / GMMX_THREADS /
+  /// GMMX_REQUIRE_OPENCL filling what the flags left at their defaults.
   rt::RuntimeOptions runtime_options() const;
 };
 
@@ -39,6 +40,19 @@ struct Registered {
   Command::Setup setup;
 };
 std::vector<Registered>& registry();
+
+/// Validators for numeric options whose messages quote the value and the bound briefly (CLI11's
+/// PositiveNumber and NonNegativeNumber print DBL_MAX with 300 digits).
+CLI::Validator positive_number();
+CLI::Validator non_negative_number();
+
+/// Parses `count` comma-separated finite numbers for option `option` ("--pose"); throws
+/// std::invalid_argument naming the option and the bad item.
+std::vector<double> parse_numbers(const std::string& text, std::size_t count, const std::string& option);
+
+/// Throws std::invalid_argument naming `option` unless every value is a coordinate within the input
+/// limit max_coordinate_m (pipeline/io/input_limits.h: farther out float32 ray tracing breaks).
+void check_coordinates(const std::vector<double>& values, const std::string& option);
 
 /// Prints the runtime's per-stage profile table to stdout when --profile is given.
 void print_profile(const Globals& globals, const rt::Runtime& runtime);

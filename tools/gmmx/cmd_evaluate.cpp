@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "pipeline/explore/auc_study.h"
+#include "pipeline/io/point_cloud_io.h"
 #include "pipeline/sim/lidar.h"
 #include "pipeline/sim/ray_caster.h"
 #include "pipeline/sim/world.h"
@@ -65,9 +66,9 @@ const Command kEvaluate{
     [](CLI::App& sub, const Globals& globals) -> std::function<int()> {
       auto args = std::make_shared<EvaluateArgs>();
       sub.add_option("--world", args->world, "built-in world or mesh file")->capture_default_str();
-      sub.add_option("--trials", args->trials, "trials per start pose and method")->check(CLI::PositiveNumber)->capture_default_str();
-      sub.add_option("--starts", args->starts, "start poses used (the world's first N)")->check(CLI::PositiveNumber)->capture_default_str();
-      sub.add_option("--duration", args->duration_s, "simulated seconds per trial")->check(CLI::PositiveNumber)->capture_default_str();
+      sub.add_option("--trials", args->trials, "trials per start pose and method")->check(positive_number())->capture_default_str();
+      sub.add_option("--starts", args->starts, "start poses used (the world's first N)")->check(positive_number())->capture_default_str();
+      sub.add_option("--duration", args->duration_s, "simulated seconds per trial")->check(positive_number())->capture_default_str();
       sub.add_option("--out", args->out, "output directory")->capture_default_str();
       sub.add_option("--modes", args->modes, "comma-separated methods: mcg, og")->capture_default_str();
       sub.add_option("--jobs", args->jobs, "trials run at once (default: thread budget / threads per trial)");
@@ -153,8 +154,7 @@ const Command kEvaluate{
           explore::AucStudyConfig auc_config;
           auc_config.seed = args->seed;
           const auto study = explore::auc_study(runtime, frame, auc_config);
-          std::ofstream f(fs::path(args->out) / "auc_study.json");
-          f << explore::to_json(study).dump(2) << '\n';
+          io::write_file_bytes((fs::path(args->out) / "auc_study.json").string(), explore::to_json(study).dump(2) + "\n");
           std::printf("AUC study: windowed fit %.4f s, windowless %.4f s\n", study.fit_windowed_s, study.fit_windowless_s);
           for (const auto& row : study.rows)
             std::printf("  %.1f m: AUC windowed %.4f, windowless %.4f\n", static_cast<double>(row.resolution_m),

@@ -129,10 +129,10 @@ const Command kExplore{
       sub.add_option("--mode", args->mode, "mcg (GMM map, the paper's method) or og (occupancy-grid baseline)")
           ->check(CLI::IsMember({"mcg", "og"}))
           ->capture_default_str();
-      sub.add_option("--duration", args->duration_s, "simulated seconds")->check(CLI::PositiveNumber)->capture_default_str();
+      sub.add_option("--duration", args->duration_s, "simulated seconds")->check(positive_number())->capture_default_str();
       sub.add_option("--seed", args->seed, "seed of the LiDAR noise, EM initialisation and resampling")->capture_default_str();
       sub.add_option("--start", args->start, "index of one of the world's declared start poses")
-          ->check(CLI::NonNegativeNumber)
+          ->check(non_negative_number())
           ->capture_default_str();
       sub.add_option("--start-pose", args->start_pose, "x,y,z,yaw_deg: any start pose (overrides --start)");
       sub.add_option("--out", args->out, "output directory")->capture_default_str();

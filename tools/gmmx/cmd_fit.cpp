@@ -19,26 +19,16 @@ namespace gmmx::cli {
 namespace {
 
 Pose parse_pose(const std::string& text) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      std::size_t used = 0;
-      v.push_back(std::stod(item, &used));
-      if (used != item.size()) throw std::invalid_argument(item);
-    } catch (const std::exception&) {
-      throw std::invalid_argument("--pose: \"" + item + "\" is not a number");
-    }
-  }
-  if (v.size() != 7) throw std::invalid_argument("--pose expects 7 numbers x,y,z,qw,qx,qy,qz");
-  for (double x : v)
-    if (!std::isfinite(x)) throw std::invalid_argument("--pose: non-finite value");
-  Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);
-  if (!(q.norm() > 1e-9)) throw std::invalid_argument("--pose: zero quaternion");
+  const std::vector<double> v = parse_numbers(text, 7, "--pose");
+  check_coordinates({v[0], v[1], v[2]}, "--pose");
+  // Scaled by the largest component first, so the norm of (1e154, 1e154, 0, 0) cannot overflow.
+  Eigen::Vector4d q(v[3], v[4], v[5], v[6]);
+  const double scale = q.cwiseAbs().maxCoeff();
+  if (!(scale > 0.0)) throw std::invalid_argument("--pose: zero quaternion");
+  q /= scale;
   q.normalize();
   Pose T = Pose::Identity();
-  T.linear() = q.toRotationMatrix();
+  T.linear() = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).toRotationMatrix();
   T.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
   return T;
 }
@@ -115,12 +105,12 @@ const Command kFit{
       sub.add_option("--out", o->out, "output keyframe: FILE.json (JSON) or FILE.gmmx (link format v1 map file)");
       sub.add_option("--windows", o->cfg.windows, "windows W per GMM (paper: 10)")->check(CLI::Range(1, 100000));
       sub.add_option("--components", o->cfg.components, "components M per window (paper: 10)")->check(CLI::Range(1, 100000));
-      sub.add_option("--rmax", o->sensor.r_max_m, "mapping range r_max in m (paper: 5)")->check(CLI::PositiveNumber);
+      sub.add_option("--rmax", o->sensor.r_max_m, "mapping range r_max in m (paper: 5)")->check(positive_number());
       sub.add_option("--tol", o->cfg.em.tol, "EM tolerance on the mean log-likelihood change (default 1e-3)")
-          ->check(CLI::NonNegativeNumber);
+          ->check(non_negative_number());
       sub.add_option("--max-iter", o->cfg.em.max_iter, "EM iteration limit (default 100)")->check(CLI::Range(1, 1000000));
       sub.add_option("--reg-covar", o->cfg.em.reg_covar, "added to covariance diagonals, m^2 (default 1e-6)")
-          ->check(CLI::NonNegativeNumber);
+          ->check(non_negative_number());
       sub.add_option("--seed", o->cfg.em.seed, "seed of the k-means++ initialisation (default 0)");
       sub.add_option("--kmeans-iter", o->cfg.em.kmeans_iter, "Lloyd iterations after k-means++ seeding (default 5)")
           ->check(CLI::Range(0, 1000));

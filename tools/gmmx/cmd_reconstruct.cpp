@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -24,24 +25,11 @@ namespace gmmx::cli {
 namespace {
 
 Box parse_box(const std::string& text) {
-  std::vector<float> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      std::size_t used = 0;
-      v.push_back(std::stof(item, &used));
-      if (used != item.size()) throw std::invalid_argument(item);
-    } catch (const std::exception&) {
-      throw std::invalid_argument("--box: \"" + item + "\" is not a number");
-    }
-  }
-  if (v.size() != 6) throw std::invalid_argument("--box expects 6 numbers xmin,ymin,zmin,xmax,ymax,zmax");
-  for (float x : v)
-    if (!std::isfinite(x)) throw std::invalid_argument("--box: non-finite value");
+  const std::vector<double> v = parse_numbers(text, 6, "--box");
+  check_coordinates(v, "--box");
   Box b;
-  b.min = {v[0], v[1], v[2]};
-  b.max = {v[3], v[4], v[5]};
+  b.min = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
+  b.max = Eigen::Vector3d(v[3], v[4], v[5]).cast<float>();
   if (b.empty()) throw std::invalid_argument("--box: every max must exceed its min");
   return b;
 }
@@ -61,6 +49,7 @@ struct ReconstructOptions {
   std::size_t samples = 0;
   std::uint64_t seed = 0;
   double sample_ratio = 1.0;
+  std::size_t max_samples = ReconstructionOptions{}.max_samples;
 };
 
 const Command kReconstruct{
@@ -70,7 +59,7 @@ const Command kReconstruct{
       sub.add_option("map", o->map, "GMM map: .gmmx (link format v1 keyframes) or keyframe .json")->required();
       sub.add_option("--box", o->box, "region xmin,ymin,zmin,xmax,ymax,zmax in m (required unless --samples)");
       sub.add_option("--resolution", o->resolution_m, "voxel edge in m (default 0.2, the paper's grid)")
-          ->check(CLI::PositiveNumber);
+          ->check(positive_number());
       sub.add_option("--out", o->out, "output: FILE.ot (OcTree, log-odds kept), FILE.bt (binary OcTree), FILE.ply")->required();
       sub.add_option("--samples", o->samples,
                      "write N points resampled from the occupied GMMs (of the keyframes relevant to --box, if given) "
@@ -79,7 +68,11 @@ const Command kReconstruct{
       sub.add_option("--seed", o->seed, "Philox seed of the resampling (default 0)");
       sub.add_option("--sample-ratio", o->sample_ratio,
                      "occupancy: samples per fitted point, per keyframe (default 1: as many as the scan had)")
-          ->check(CLI::PositiveNumber);
+          ->check(positive_number());
+      sub.add_option("--max-samples", o->max_samples,
+                     "occupancy: most samples drawn in all (default 2^26); above it every mixture is thinned by the "
+                     "same factor")
+          ->check(CLI::Range(std::size_t{1}, std::size_t{0xffffffffu}));
       return [o, &globals]() -> int {
         const auto t0 = std::chrono::steady_clock::now();
         const std::string ext = std::filesystem::path(o->out).extension().string();
@@ -118,11 +111,18 @@ const Command kReconstruct{
           const Box box = parse_box(o->box);
           LocalGridConfig gc;
           gc.resolution_m = o->resolution_m;
+          // Cells counted in double first: covering() computes integer cell keys.
+          double cells = 1.0;
+          for (int a = 0; a < 3; ++a) cells *= std::ceil(static_cast<double>(box.size()[a]) / o->resolution_m) + 1.0;
+          if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max()))
+            throw std::invalid_argument("--box at --resolution " + io::short_number(o->resolution_m) + " m needs about " +
+                                        io::short_number(cells) + " cells, more than 2^31 - 1");
           const SensorModel sensor;  // the model gmmx maps are made with (docs/map.md)
           LocalGrid grid = LocalGrid::covering(box, gc, sensor);
           ReconstructionOptions ro;
           ro.seed = o->seed;
           ro.sample_ratio = o->sample_ratio;
+          ro.max_samples = o->max_samples;
           const ReconstructionStats st = reconstruct_region(runtime, map, grid, ro);
           const GridView v = grid.view();
           std::size_t occ = 0, fre = 0;
@@ -150,6 +150,8 @@ const Command kReconstruct{
             const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             std::printf("map: %zu keyframes, %zu components; used %zu keyframes, %zu components, %zu + %zu samples\n",
                         map.size(), map.component_count(), st.keyframes, st.components, st.samples_occupied, st.samples_free);
+            if (st.thinning < 1.0)
+              std::printf("samples thinned by %.3g to stay within --max-samples %zu\n", st.thinning, o->max_samples);
             std::printf("grid: %d x %d x %d at %.3f m: %zu occupied, %zu free, %zu unknown cells\n", v.spec.dims.x(),
                         v.spec.dims.y(), v.spec.dims.z(), static_cast<double>(v.spec.resolution_m), occ, fre,
                         v.spec.cell_count() - occ - fre);

@@ -13,27 +13,6 @@
 namespace gmmx::cli {
 namespace {
 
-std::vector<double> numbers(const std::string& text, std::size_t count, const char* what) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    double v = 0.0;
-    try {
-      v = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != item.size() || !std::isfinite(v))
-      throw std::invalid_argument(std::string(what) + ": '" + item + "' is not a finite number");
-    out.push_back(v);
-  }
-  if (out.size() != count)
-    throw std::invalid_argument(std::string(what) + ": expected " + std::to_string(count) + " comma-separated numbers");
-  return out;
-}
-
 struct SimArgs {
   std::string world = "cave";
   std::uint64_t seed = 1;
@@ -73,7 +52,8 @@ const Command kSim{
         const sim::World world = sim::load_world(a->world, a->seed);
         Pose T_W_S;
         if (!a->pose.empty()) {
-          const auto v = numbers(a->pose, 4, "--pose");
+          const auto v = parse_numbers(a->pose, 4, "--pose");
+          check_coordinates({v[0], v[1], v[2]}, "--pose");
           sim::StartPose s{"--pose", {v[0], v[1], v[2]}, v[3] * M_PI / 180.0};
           T_W_S = s.pose();
         } else {

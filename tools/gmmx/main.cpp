@@ -1,7 +1,11 @@
 // gmmx: communication-efficient exploration with Gaussian mixture model maps.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <exception>
+#include <sstream>
 
+#include "pipeline/io/input_limits.h"
 #include "tools/gmmx/cli.h"
 
 namespace gmmx::cli {
@@ -21,8 +25,63 @@ rt::RuntimeOptions Globals::runtime_options() const {
   if (backend != "auto") o.backend = rt::parse_backend(backend);
   if (device >= 0) o.device = device;
   if (threads > 0) o.threads = threads;
+  if (require_opencl) o.strict = true;
   o.quiet = quiet;
   return o;
+}
+
+namespace {
+
+/// The whole of s as a double, or false.
+bool to_double(const std::string& s, double* v) {
+  std::size_t used = 0;
+  try {
+    *v = std::stod(s, &used);
+  } catch (const std::exception&) {
+    return false;
+  }
+  return used == s.size();
+}
+
+CLI::Validator bound_validator(bool strictly_positive) {
+  return CLI::Validator(
+      [strictly_positive](std::string& s) -> std::string {
+        double v = 0.0;
+        if (!to_double(s, &v) || !std::isfinite(v)) return "'" + io::printable(s) + "' is not a finite number";
+        if (strictly_positive ? !(v > 0.0) : !(v >= 0.0))
+          return "must be " + std::string(strictly_positive ? "> 0" : ">= 0") + ", got " + io::printable(s);
+        return {};
+      },
+      strictly_positive ? "POSITIVE" : "NONNEGATIVE");
+}
+
+}  // namespace
+
+CLI::Validator positive_number() { return bound_validator(true); }
+CLI::Validator non_negative_number() { return bound_validator(false); }
+
+std::vector<double> parse_numbers(const std::string& text, std::size_t count, const std::string& option) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    double v = 0.0;
+    if (!to_double(item, &v) || !std::isfinite(v))
+      throw std::invalid_argument(option + ": '" + io::printable(item) + "' is not a finite number");
+    out.push_back(v);
+  }
+  if (out.size() != count)
+    throw std::invalid_argument(option + ": expected " + std::to_string(count) + " comma-separated numbers, got " +
+                                std::to_string(out.size()));
+  return out;
+}
+
+void check_coordinates(const std::vector<double>& values, const std::string& option) {
+  for (double v : values)
+    if (!io::is_coordinate(v))
+      throw std::invalid_argument(option + ": " + io::short_number(v) + " m is beyond +-" +
+                                  io::short_number(io::input_limits().max_coordinate_m) +
+                                  " m (the input limit max_coordinate_m)");
 }
 
 void print_profile(const Globals& globals, const rt::Runtime& runtime) {
@@ -42,10 +101,13 @@ int main(int argc, char** argv) {
   app.add_option("--backend", globals.backend, "compute backend: auto, cpu or opencl (env GMMX_BACKEND)")
       ->check(CLI::IsMember({"auto", "cpu", "opencl"}, CLI::ignore_case));
   app.add_option("--device", globals.device, "OpenCL device index from `gmmx devices` (env GMMX_DEVICE)")
-      ->check(CLI::Range(0, 1024));
+      ->check(CLI::Range(0, gmmx::rt::kMaxDevice));
   app.add_option("--threads", globals.threads,
                  "thread budget (default min(4, hardware threads); env GMMX_THREADS)")
-      ->check(CLI::Range(1, 1024));
+      ->check(CLI::Range(1, gmmx::rt::kMaxThreads));
+  app.add_flag("--require-opencl", globals.require_opencl,
+               "fail instead of falling back to the CPU when the requested OpenCL backend is missing or fails "
+               "(env GMMX_REQUIRE_OPENCL=1)");
   app.add_flag("--profile", globals.profile, "print a per-stage timing table at the end");
   app.add_flag("-q,--quiet", globals.quiet, "suppress warnings and progress output");
 
@@ -57,6 +119,15 @@ int main(int argc, char** argv) {
   }
   try {
     app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    // "gmmx receive --help": help is handled before unexpected arguments, so an unknown command
+    // would print the main help and exit 0.
+    const auto extras = app.remaining();
+    if (!extras.empty() && std::none_of(subs.begin(), subs.end(), [](const auto& s) { return s.first->parsed(); })) {
+      std::fprintf(stderr, "gmmx: error: unknown command '%s' (see gmmx --help)\n", gmmx::io::printable(extras.front()).c_str());
+      return 1;
+    }
+    return app.exit(e);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
