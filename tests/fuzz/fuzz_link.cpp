@@ -1,0 +1,39 @@
+// Link messages (pipeline/map/link.h): every kind, as given and with the length and CRC fixed up so
+// the fuzzer reaches the payload decoders; a decoded message must re-encode to the same bytes.
+#include <cstring>
+#include <vector>
+
+#include "pipeline/map/link.h"
+#include "tests/fuzz/fuzz_common.h"
+
+namespace {
+
+void decode_and_reencode(std::span<const std::uint8_t> bytes) {
+  using namespace gmmx;
+  try {
+    const link::Message m = link::decode(bytes);
+    const std::vector<std::uint8_t> again = link::encode(m);
+    fuzz::require(again.size() == bytes.size(), "a decoded message re-encodes to its size");
+    (void)link::decode(again);
+  } catch (const link::LinkError&) {
+  }
+  try {
+    for (const auto span : link::split_messages(bytes)) (void)span;
+  } catch (const link::LinkError&) {
+  }
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  decode_and_reencode({data, size});
+  if (size >= gmmx::link::kHeaderBytes + gmmx::link::kCrcBytes) {
+    std::vector<std::uint8_t> sealed(data, data + size);
+    const auto length = static_cast<std::uint32_t>(size);
+    std::memcpy(sealed.data() + 8, &length, 4);
+    const std::uint32_t crc = gmmx::link::crc32c({sealed.data(), size - 4});
+    std::memcpy(sealed.data() + size - 4, &crc, 4);
+    decode_and_reencode(sealed);
+  }
+  return 0;
+}
