@@ -306,7 +306,7 @@ PointCloud read_pcd(const std::string& data, const std::string& file) {
     }
     xyz.reserve(points * 3);
     std::size_t row = 0;
-    std::vector<double> vals(columns);
+    std::vector<double> vals(points > 0 ? columns : 0);  // columns was checked against the data only if points > 0
     while (lines.next(&line)) {
       const auto tok = split_fields(line);
       if (tok.empty()) continue;
