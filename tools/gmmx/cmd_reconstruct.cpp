@@ -113,7 +113,7 @@ const Command kReconstruct{
           gc.resolution_m = o->resolution_m;
           // Cells counted in double first: covering() computes integer cell keys.
           double cells = 1.0;
-          for (int a = 0; a < 3; ++a) cells *= std::ceil(static_cast<double>(box.size()[a]) / o->resolution_m) + 1.0;
+          for (int a = 0; a < 3; ++a) cells *= std::ceil(static_cast<double>(box.size()[a]) / static_cast<double>(o->resolution_m)) + 1.0;
           if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max()))
             throw std::invalid_argument("--box at --resolution " + io::short_number(o->resolution_m) + " m needs about " +
                                         io::short_number(cells) + " cells, more than 2^31 - 1");
