@@ -401,7 +401,7 @@ TEST(PlyCorruption, TruncatedUnknownAndMissing) {
   std::string s = read_bytes(good);
   const std::string p1 = dir() + "/ply_trunc.ply";
   write_bytes(p1, s.substr(0, s.size() - 1));
-  expect_format_error([&] { read_point_cloud(p1); }, p1, "truncated binary data in element vertex row 9 of 10");
+  expect_format_error([&] { read_point_cloud(p1); }, p1, "10 rows of element vertex: more than the 159 bytes left");  // header vs body
   const std::string p2 = dir() + "/ply_type.ply";
   std::string t = s;
   t.replace(t.find("property float y"), 16, "property quad y");
@@ -416,7 +416,7 @@ TEST(PlyCorruption, TruncatedUnknownAndMissing) {
   const std::string p5 = dir() + "/ply_short.ply";
   write_bytes(p5, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
                   "end_header\n1 2 3\n4 5 6\n");
-  expect_format_error([&] { read_point_cloud(p5); }, p5, "data ends early: element vertex declares 3 rows");
+  expect_format_error([&] { read_point_cloud(p5); }, p5, "3 rows of element vertex: more than the 13 bytes left");
   const std::string p6 = dir() + "/ply_extra.ply";
   write_bytes(p6, s + "x");
   expect_format_error([&] { read_point_cloud(p6); }, p6, "1 bytes of data after the last declared element");

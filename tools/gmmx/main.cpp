@@ -71,7 +71,7 @@ std::vector<double> parse_numbers(const std::string& text, std::size_t count, co
     out.push_back(v);
   }
   if (out.size() != count)
-    throw std::invalid_argument(option + ": expected " + std::to_string(count) + " comma-separated numbers, got " +
+    throw std::invalid_argument(option + " expects " + std::to_string(count) + " numbers (comma-separated), got " +
                                 std::to_string(out.size()));
   return out;
 }
