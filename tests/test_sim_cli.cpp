@@ -37,7 +37,7 @@ TEST(SimCli, WorldsListsTheBuiltinsAndErrorsAreClear) {
   EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " sim --world nowhere --out /tmp/x.pcd 2>&1", &text), 0);
   EXPECT_NE(text.find("unknown world 'nowhere'"), std::string::npos) << text;
   EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " sim --world box-room --pose 1,2 --out /tmp/x.pcd 2>&1", &text), 0);
-  EXPECT_NE(text.find("--pose: expected 4"), std::string::npos) << text;
+  EXPECT_NE(text.find("--pose expects 4 numbers"), std::string::npos) << text;
 }
 
 }  // namespace
