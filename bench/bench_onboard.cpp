@@ -84,11 +84,11 @@ void BM_OnboardReplay(benchmark::State& state, const std::string& world_name) {
     for (std::size_t i = 0; i < rec->frames.size(); ++i) {
       const auto t0 = Clock::now();
       robot.insert(rec->frames[i]);
-      const auto t1 = Clock::now();
-      frame_s += std::chrono::duration<double>(t1 - t0).count();
+      frame_s += std::chrono::duration<double>(Clock::now() - t0).count();
       for (; k < rec->states.size() && rec->plan_after[k] == i; ++k) {
+        const auto p0 = Clock::now();
         benchmark::DoNotOptimize(robot.plan(rec->states[k]));
-        plan_s += std::chrono::duration<double>(Clock::now() - t1).count();
+        plan_s += std::chrono::duration<double>(Clock::now() - p0).count();
       }
     }
     benchmark::DoNotOptimize(robot.take_outbox());

@@ -137,10 +137,18 @@ TEST(Onboard, RefusesBadConfigurationsAndInputs) {
   f.T_W_S.translation().x() = std::numeric_limits<double>::infinity();
   EXPECT_THROW((void)robot.prepare(f), std::invalid_argument);
   EXPECT_THROW(robot.declare_free(Eigen::Vector3d::Zero(), -1.0), std::invalid_argument);
-  // An empty scan is a scan with nothing in it: no ray, no message.
+  // An empty scan at a new place is a keyframe with nothing in it: no ray, empty mixtures of
+  // support 0, and its (small) message in the outbox.
   const onboard::InsertReport r = robot.insert(Frame{});
   EXPECT_EQ(r.rays, 0u);
-  EXPECT_FALSE(r.keyframe && robot.gmm_map().empty());
+  ASSERT_TRUE(r.keyframe);
+  ASSERT_EQ(robot.gmm_map().size(), 1u);
+  EXPECT_EQ(robot.gmm_map().keyframes().front().occupied.support, 0u);
+  EXPECT_EQ(robot.gmm_map().component_count(), 0u);
+  const auto out = robot.take_outbox();
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.front().kind, link::MessageKind::Keyframe);
+  EXPECT_TRUE(robot.take_outbox().empty());
   EXPECT_THROW(onboard::parse_mode("octomap"), std::invalid_argument);
   EXPECT_THROW(onboard::parse_non_keyframes("all"), std::invalid_argument);
 }
