@@ -37,7 +37,13 @@ constexpr std::size_t kRayGrain = 512;  // rays per task: a few microseconds of 
 // lanes; a lane whose ray has no steps left (or missed the box) keeps its cell and marks nothing.
 // The per-ray branches of the scalar walk (which axis steps next) are what made it slow: they are
 // unpredictable, about one mispredict every other cell.
+// 16 lanes fill one AVX-512 register; without AVX-512 a lane group is one AVX2 register (a 16-lane
+// group there is split by the compiler into pairs of ymm operations, with spills).
+#ifdef __AVX512F__
 constexpr int kLanes = 16;
+#else
+constexpr int kLanes = 8;
+#endif
 constexpr int kPairLanes = 2 * kLanes;  // two lane groups walked together (trace_pair)
 typedef float VF __attribute__((vector_size(4 * kLanes)));
 typedef std::int32_t VI __attribute__((vector_size(4 * kLanes)));
