@@ -465,17 +465,29 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
   }
   if (targets.empty()) return out;
 
-  // Dijkstra from the sources through passable cells, stopped once every target is settled. The
-  // blocks' dist (+inf) and kTarget (clear) are restored after for the cells reached and the
-  // targets. Keys are float: paths of a few thousand cells keep 1e-5 relative.
+  // A* from the sources through passable cells, stopped once every target is settled: the key is
+  // the distance plus a lower bound on what is left, h(v) = max(0, |v - c| - r) for the ball (c, r)
+  // around the targets (edges cost at least their Euclidean length, so h is consistent). Frontiers
+  // and cells farther from the targets than their distance are never expanded, so the cost follows
+  // the neighbourhood of the vehicle, not the explored map. h is scaled by 1 - 1e-3 so that the
+  // float sums of the distances cannot break consistency. The blocks' dist (+inf) and kTarget
+  // (clear) are restored after for the cells reached and the targets.
   touched_.clear();
   const auto wall_factor = static_cast<float>(config_.wall_cost_factor);
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const Ref& t : targets) centre += coords(t).cast<double>();
+  centre /= static_cast<double>(targets.size());
+  double radius_cells = 0.0;
+  for (const Ref& t : targets) radius_cells = std::max(radius_cells, (coords(t).cast<double>() - centre).norm());
+  const double h_scale = (1.0 - 1e-3) * res;
+  auto lower_bound = [&](const Ref& r) { return h_scale * std::max(0.0, (coords(r).cast<double>() - centre).norm() - radius_cells); };
   std::vector<Item>& heap = heap_;
   heap.clear();
   auto linear = [&](const Ref& r) {
     const Eigen::Vector3i c = coords(r);
     return static_cast<std::uint64_t>(spec_.linear(c.x(), c.y(), c.z()));
   };
+  auto push = [&](const Ref& r, float d) { heap.push_back(Item{static_cast<double>(d) + lower_bound(r), d, linear(r), r}); };
   auto relax = [&](const Ref& j, float d, float length, std::uint32_t source) {
     if (!j.valid()) return;
     Block& b = cell(j);
@@ -485,7 +497,7 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
       if (b.dist[j.cell] == kInf) touched_.push_back(j);
       b.dist[j.cell] = nd;
       b.source[j.cell] = source;
-      heap.push_back(Item{nd, linear(j), j});
+      push(j, nd);
       std::push_heap(heap.begin(), heap.end(), std::greater<>());
     }
   };
@@ -494,7 +506,7 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
     cell(f).dist[f.cell] = 0.0f;
     cell(f).source[f.cell] = static_cast<std::uint32_t>(k);
     touched_.push_back(f);
-    heap.push_back(Item{0.0f, linear(f), f});
+    push(f, 0.0f);
   }
   std::make_heap(heap.begin(), heap.end(), std::greater<>());
   if (unstored_source != nullptr) {  // a source in unobserved space: its neighbours, as its pop would
@@ -506,9 +518,12 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
     std::pop_heap(heap.begin(), heap.end(), std::greater<>());
     const Item top = heap.back();
     heap.pop_back();
-    const Block& b = cell(top.ref);
+    Block& b = cell(top.ref);
     if (top.d > b.dist[top.ref.cell]) continue;
-    if ((b.flags[top.ref.cell] & kTarget) && --unsettled == 0) break;
+    if (b.flags[top.ref.cell] & kTarget) {  // settled: cleared so that a target counts once
+      b.flags[top.ref.cell] = static_cast<std::uint8_t>(b.flags[top.ref.cell] & ~kTarget);
+      if (--unsettled == 0) break;
+    }
     const std::uint32_t source = b.source[top.ref.cell];
     for (const Step& s : steps) relax(step(top.ref, s.dx, s.dy, s.dz), top.d, static_cast<float>(s.length), source);
   }

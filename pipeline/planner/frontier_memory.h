@@ -193,10 +193,11 @@ class FrontierMemory {
   std::vector<Ref> dirty_;                                    ///< update()'s cells to recompute
 
   struct Item {
-    float d;
+    double key;            ///< d plus the A* lower bound of the rest
+    float d;               ///< distance from the sources
     std::uint64_t linear;  ///< spec().linear() of the cell: ties are popped in the dense grid's order
     Ref ref;
-    bool operator>(const Item& o) const { return d > o.d || (d == o.d && linear > o.linear); }
+    bool operator>(const Item& o) const { return key > o.key || (key == o.key && linear > o.linear); }
   };
   mutable std::vector<Item> heap_;           ///< distance_at's priority queue
   mutable std::vector<Ref> touched_;         ///< the cells it set
