@@ -14,6 +14,15 @@ foreach(src IN LISTS GMMX_BENCH_SOURCES)
   gmmx_set_target_properties(${name})
 endforeach()
 
+# bench_planner times the frontier memory's search against the dense reference of the tests
+# (built with GMMX_BUILD_TESTS).
+if(TARGET gmmx_reference)
+  target_link_libraries(bench_planner PRIVATE gmmx_reference)
+  target_compile_definitions(bench_planner PRIVATE GMMX_HAVE_REFERENCE=1)
+else()
+  message(STATUS "GMMX_BUILD_TESTS is off: bench_planner is built without its dense-reference case")
+endif()
+
 # bench_sparse compares the block hash with OpenVDB (Debian libopenvdb-dev) when it is installed.
 find_path(GMMX_OPENVDB_INCLUDE_DIR openvdb/openvdb.h)
 find_library(GMMX_OPENVDB_LIBRARY openvdb)

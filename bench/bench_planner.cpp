@@ -3,8 +3,10 @@
 // feasible endpoint; per backend, 2 threads. Beside it: the distance transform alone against
 // scipy.ndimage.distance_transform_edt on the same mask (timed inside /usr/bin/python3, start-up
 // excluded; its process CPU time is reported too), and the CSQMI kernel's beams per second per
-// backend; the global frontier memory's round (fold, give-up accounting, Dijkstra) alone on a small
-// and a 1 km box, same run. Setup is excluded from timing.
+// backend; the global frontier memory's round (fold, give-up accounting, distance search) alone on a
+// small and a 1 km box, and its distance search in a long explored tunnel whose nearest frontier is
+// far, against the dense Dijkstra reference (tests/reference) on the same map, same run. Setup is
+// excluded from timing.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -19,6 +21,9 @@
 #include <Random123/philox.h>
 
 #include "pipeline/planner/planner.h"
+#ifdef GMMX_HAVE_REFERENCE
+#include "reference/frontier_memory_reference.h"
+#endif
 #include "runtime/csqmi.h"
 #include "runtime/runtime.h"
 
@@ -250,6 +255,87 @@ void BM_Csqmi(benchmark::State& state, bool opencl) {
   state.SetLabel(runtime->describe());
 }
 
+
+/// A 400 m tunnel along x (3 x 3 m) with side galleries every 20 m, observed by local grids folded
+/// every 5 m along it: the galleries run 11.5 m off in +y and their ends are left unobserved
+/// (frontiers), except those within 40 m of the vehicle at x = 200 m, 6 m dead ends seen whole. The
+/// nearest frontier is then ~40 m away while frontiers lie all along the map: a Dijkstra from every
+/// frontier settles most of the tunnel, the A* search the part between the vehicle and it.
+struct TunnelMap {
+  static constexpr float kLength = 400.0f, kVehicleX = 200.0f;
+  static bool in_gallery(const Eigen::Vector3f& p, bool open_only) {
+    for (float g = 10.0f; g < kLength; g += 20.0f) {
+      if (open_only && std::abs(g - kVehicleX) < 40.0f) continue;
+      if (std::abs(p.x() - g) < 1.5f && p.y() >= 0.0f && p.y() < (std::abs(g - kVehicleX) < 40.0f ? 6.0f : 11.5f) &&
+          std::abs(p.z()) < 1.5f)
+        return true;
+    }
+    return false;
+  }
+  /// The local grid (20 x 20 x 12 m at 0.2 m) centred at (cx, 0, 0): free inside the tunnel and
+  /// galleries, occupied in the 0.4 m of rock around them, observed within 7 m of the centre;
+  /// the far ends of the open galleries (y > 10 m) stay unobserved.
+  static void local(float cx, GridSpec& spec, std::vector<float>& lo, std::vector<std::uint8_t>& obs) {
+    spec.dims = {100, 100, 60};
+    spec.origin = {cx - 10.0f, -10.0f, -6.0f};
+    spec.resolution_m = 0.2f;
+    lo.assign(spec.cell_count(), 0.0f);
+    obs.assign(spec.cell_count(), 0);
+    for (int z = 0; z < spec.dims.z(); ++z)
+      for (int y = 0; y < spec.dims.y(); ++y)
+        for (int x = 0; x < spec.dims.x(); ++x) {
+          const Eigen::Vector3f p = spec.center_of(x, y, z);
+          if ((p - Eigen::Vector3f(cx, 0.0f, 0.0f)).norm() > 7.0f || p.x() < 0.0f || p.x() > kLength) continue;
+          if (p.y() > 10.0f && in_gallery(p, true)) continue;  // beyond what was seen: a frontier
+          auto open = [&](const Eigen::Vector3f& q) {
+            return (std::abs(q.y()) < 1.5f && std::abs(q.z()) < 1.5f) || in_gallery(q, false);
+          };
+          bool near = open(p);
+          const bool inside = near;
+          for (int k = 0; k < 6 && !near; ++k) {
+            Eigen::Vector3f q = p;
+            q[k / 2] += (k % 2 ? 0.4f : -0.4f);
+            near = open(q);
+          }
+          if (!near) continue;  // rock behind the wall is never seen
+          const std::size_t i = spec.linear(x, y, z);
+          obs[i] = 1;
+          lo[i] = inside ? -2.0f : 3.511f;
+        }
+  }
+};
+
+template <class Memory>
+void BM_FrontierMemoryFarFrontier(benchmark::State& state) {
+  FrontierMemoryConfig cfg;
+  cfg.give_up_rounds = 60000;
+  cfg.stall_rounds = std::numeric_limits<int>::max();
+  Memory memory(cfg);
+  const Box bounds{{-8.0f, -8.0f, -6.0f}, {TunnelMap::kLength + 8.0f, 20.0f, 6.0f}};
+  GridSpec spec;
+  std::vector<float> lo;
+  std::vector<std::uint8_t> obs;
+  for (float cx = 0.0f; cx <= TunnelMap::kLength; cx += 5.0f) {
+    TunnelMap::local(cx, spec, lo, obs);
+    GridView v;
+    v.spec = spec;
+    v.log_odds = lo.data();
+    v.observed = obs.data();
+    memory.update(v, bounds);
+  }
+  std::vector<Eigen::Vector3f> queries{{TunnelMap::kVehicleX, 0.0f, 0.0f}};
+  for (int k = 0; k < 65; ++k)
+    queries.emplace_back(TunnelMap::kVehicleX + 1.0f * std::cos(0.0967f * static_cast<float>(k)),
+                         1.0f * std::sin(0.0967f * static_cast<float>(k)), 0.0f);
+  std::vector<float> d;
+  for (auto _ : state) {
+    d = memory.distance_at(queries);
+    benchmark::DoNotOptimize(d.data());
+  }
+  state.counters["frontiers"] = static_cast<double>(memory.frontier_count());
+  state.counters["distance_m"] = d.empty() ? 0.0 : static_cast<double>(d[0]);
+}
+
 // The 1-thread case's CPU column is the whole step's CPU cost (with 2 threads it only shows the
 // calling thread's share), the figure to use when the machine is shared.
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu, false, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
@@ -265,6 +351,13 @@ BENCHMARK_CAPTURE(BM_PlanningStep, cpu_bounds_1km, false, FrontierMetric::Euclid
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_FrontierMemoryRound, box_32m, 16.0f)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_FrontierMemoryRound, box_1km, 500.0f)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK_TEMPLATE(BM_FrontierMemoryFarFrontier, FrontierMemory)->Name("FrontierMemoryFarFrontier/astar")->UseRealTime()->Unit(benchmark::kMillisecond);
+#ifdef GMMX_HAVE_REFERENCE
+BENCHMARK_TEMPLATE(BM_FrontierMemoryFarFrontier, reference::DenseFrontierMemory)
+    ->Name("FrontierMemoryFarFrontier/dense_dijkstra_reference")
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+#endif
 BENCHMARK_CAPTURE(BM_PlanningStep, opencl, true, FrontierMetric::Euclidean, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PlanningStep, cpu_geodesic, false, FrontierMetric::Geodesic, 2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_DistanceTransform, threads1, 1)->UseRealTime()->Unit(benchmark::kMillisecond);
