@@ -14,6 +14,8 @@
 #include "pipeline/map/roc.h"
 #include "pipeline/mapping/fit_scan.h"
 #include "pipeline/mapping/synthetic_scan.h"
+#include "pipeline/planner/planner.h"
+#include "runtime/csqmi.h"
 #include "runtime/runtime.h"
 #include "support/test_support.h"
 
@@ -96,6 +98,56 @@ TEST(Reconstruction, NovelBoxesTouchOnlyNovelCellsAndMatchAFullReconstruction) {
   std::printf("novel cells %zu, known in full reconstruction %zu, class differs %zu\n", novel_cells, known, differ);
   EXPECT_GT(known, novel_cells / 10);
   EXPECT_LE(double(differ), kNovelVsFullMaxDisagreement * double(novel_cells));
+}
+
+TEST(Reconstruction, ClampedCertaintyKeepsTheClassesAtTheClampsAndLeavesNoInformationInMappedSpace) {
+  auto runtime = cpu_runtime();
+  const GmmMap map = synthetic_map(runtime, 3);
+  LocalGridConfig gc;
+  gc.size_m = {12.0f, 12.0f, 6.0f};
+  const Eigen::Vector3d centre(3.0, 0.5, 0.0);
+  LocalGrid once(gc, SensorModel{}, centre), clamped(gc, SensorModel{}, centre);
+  ReconstructionOptions ro;
+  reconstruct_region(runtime, map, once, ro);
+  ro.certainty = ReconstructionCertainty::Clamped;
+  reconstruct_region(runtime, map, clamped, ro);
+  const rt::LogOddsParams p = once.log_odds_params();
+  const GridView a = once.view(), b = clamped.view();
+  std::size_t free = 0, occupied = 0;
+  for (std::size_t i = 0; i < once.spec().cell_count(); ++i) {
+    ASSERT_EQ(a.known(i), b.known(i)) << "cell " << i;
+    if (!a.known(i)) continue;
+    // One update per cell: the sensor model's increment, or its clamp.
+    const bool hit = once.log_odds()[i] > 0.0f;
+    ASSERT_EQ(once.log_odds()[i], hit ? p.hit : p.miss) << "cell " << i;
+    ASSERT_EQ(clamped.log_odds()[i], hit ? p.clamp_max : p.clamp_min) << "cell " << i;
+    ASSERT_EQ(a.classify(i), b.classify(i)) << "cell " << i;
+    (hit ? occupied : free) += 1;
+  }
+  EXPECT_GT(free, 1000u);
+  EXPECT_GT(occupied, 100u);
+
+  // CSQMI with the planner's beams and certainty clamps at the scan positions, inside mapped space:
+  // one-observation cells read as nearly unknown, clamped ones as certain.
+  const planner::PlannerConfig pc;
+  const std::vector<float> beams =
+      rt::lidar_beam_subset(pc.beam_elevations, pc.beam_azimuths, static_cast<float>(pc.beam_half_fov_rad));
+  const rt::CsqmiParams params = pc.csqmi_params(SensorModel{});
+  LocalGrid unknown(gc, SensorModel{}, centre);
+  auto info = [&](const LocalGrid& g) {
+    const std::size_t cells = g.spec().cell_count();
+    const rt::CsqmiGrid cg{{g.log_odds().data(), cells}, {g.observed().data(), cells}, g.spec().dims,
+                           g.spec().origin, g.spec().resolution_m};
+    const std::vector<float> endpoints{0.0f, 0.0f, 0.0f, 0.0f, 3.0f, 0.5f, 0.0f, 0.0f};
+    std::vector<double> out(2);
+    rt::csqmi(runtime, cg, params, endpoints, beams, out);
+    return out[0] + out[1];
+  };
+  const double i_unknown = info(unknown), i_once = info(once), i_clamped = info(clamped);
+  std::printf("CSQMI at two scan positions: unknown grid %.1f nats, one-observation %.1f, clamped %.1f\n", i_unknown,
+              i_once, i_clamped);
+  EXPECT_GT(i_once, 0.3 * i_unknown);
+  EXPECT_LT(i_clamped, 0.05 * i_unknown);
 }
 
 TEST(Reconstruction, InsertKeyframeSamplesTheSupportAndIsDeterministic) {

@@ -10,6 +10,12 @@
 
 namespace gmmx {
 
+ReconstructionCertainty parse_reconstruction_certainty(const std::string& text) {
+  if (text == "observation") return ReconstructionCertainty::Observation;
+  if (text == "clamped") return ReconstructionCertainty::Clamped;
+  throw std::invalid_argument("reconstruction certainty must be observation or clamped, got '" + text + "'");
+}
+
 void ReconstructionOptions::validate() const {
   if (!std::isfinite(sample_ratio) || sample_ratio < 0.0)
     throw std::invalid_argument("ReconstructionOptions: sample_ratio must be finite and >= 0");
@@ -92,8 +98,12 @@ ReconstructionStats trace_sources(rt::Runtime& runtime, std::span<const TraceSou
   rt::RaytraceOptions ro;
   ro.boxes = boxes;
   ro.max_range_m = options.max_range_m;
-  const rt::RaytraceStats rs =
-      rt::raytrace_insert_samples(runtime, rays, grid.ray_grid(), grid.arrays(), grid.log_odds_params(), ro);
+  rt::LogOddsParams params = grid.log_odds_params();
+  if (options.certainty == ReconstructionCertainty::Clamped) {
+    params.hit = params.clamp_max;
+    params.miss = params.clamp_min;
+  }
+  const rt::RaytraceStats rs = rt::raytrace_insert_samples(runtime, rays, grid.ray_grid(), grid.arrays(), params, ro);
   stats.cells_free = rs.cells_free;
   stats.cells_occupied = rs.cells_occupied;
   return stats;

@@ -14,6 +14,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
 
 #include "pipeline/keyframe.h"
 #include "pipeline/map/gmm_map.h"
@@ -24,6 +25,21 @@ namespace gmmx {
 namespace rt {
 class Runtime;
 }
+
+/// What a reconstructed cell's log-odds say. One call traces every sample at once, so each cell gets
+/// one update, hit or miss, however many scans the map's keyframes summarise there.
+enum class ReconstructionCertainty {
+  /// The sensor model's increment: every reconstructed cell reads as observed once (p = 0.4 free,
+  /// 0.7 occupied), the literal form of Sec. IV-B; for evaluating the map's occupancy.
+  Observation,
+  /// The sensor model's clamps: the map's classification at full certainty (p = 0.1192 free,
+  /// 0.971 occupied), as the cells the vehicle mapped read in an occupancy grid that saw them
+  /// scan after scan. The onboard local grid's choice: with one-observation cells, the CSQMI of
+  /// space the vehicle mapped and left stays near that of unknown space, and the planner is drawn
+  /// back into it whenever it re-enters the local grid (docs/mapping.md).
+  Clamped,
+};
+ReconstructionCertainty parse_reconstruction_certainty(const std::string& text);  ///< observation|clamped
 
 struct ReconstructionOptions {
   std::uint64_t seed = 0;     ///< Philox seed of the resampling
@@ -36,6 +52,7 @@ struct ReconstructionOptions {
   /// sample_ratio * N is scaled by max_samples / requested, so a map that claims more points than
   /// are plausible (supports are only capped per mixture, by the input policy) answers in bounded time.
   std::size_t max_samples = std::size_t{1} << 26;
+  ReconstructionCertainty certainty = ReconstructionCertainty::Observation;
 
   /// Throws std::invalid_argument on a negative or non-finite ratio or max_samples = 0.
   void validate() const;

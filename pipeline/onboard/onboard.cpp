@@ -80,6 +80,7 @@ ReconstructionOptions reconstruction_options(const OnboardConfig& c) {
   ReconstructionOptions o;
   o.seed = c.seed;
   o.sample_ratio = c.resample_ratio;
+  o.certainty = c.reconstruction;
   return o;
 }
 

@@ -32,6 +32,7 @@
 #include "pipeline/map/link.h"
 #include "pipeline/map/local_grid.h"
 #include "pipeline/map/og_map.h"
+#include "pipeline/map/reconstruction.h"
 #include "pipeline/map/scan_rays.h"
 #include "pipeline/mapping/mapping_config.h"
 #include "pipeline/mapping/scan_split.h"
@@ -69,6 +70,11 @@ struct OnboardConfig {
   /// Samples drawn per component when the local grid is rebuilt from GMMs, relative to its support
   /// (1: as many samples as the scan had points, as the paper's reconstruction N = N_o + N_f).
   double resample_ratio = 1.0;
+  /// Log-odds of the cells rebuilt from GMMs: Clamped (the map's classification at the sensor
+  /// model's clamps, as cells mapped scan after scan read) or Observation (one sensor-model update,
+  /// the literal Sec. IV-B). With Observation, space mapped and left reads as almost unknown to
+  /// CSQMI when it re-enters the local grid (docs/mapping.md).
+  ReconstructionCertainty reconstruction = ReconstructionCertainty::Clamped;
   /// Exploration bounds (the geofence): frontiers lie inside, and with planner.keep_inside_bounds so
   /// do the paths. Must be finite and non-empty.
   Box bounds;

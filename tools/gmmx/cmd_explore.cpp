@@ -63,6 +63,7 @@ struct ExploreArgs {
   bool plots = true;
   std::size_t cloud_points = 1000000;
   std::string non_keyframes = "raw";
+  std::string reconstruction = "clamped";
   std::string frontier = "";
   std::string global_frontiers = "always";
   std::string bounds;
@@ -143,6 +144,11 @@ const Command kExplore{
       sub.add_option("--non-keyframes", args->non_keyframes, "MCG: how scans that are not keyframes reach the local grid")
           ->check(CLI::IsMember({"raw", "fit", "skip"}))
           ->capture_default_str();
+      sub.add_option("--reconstruction", args->reconstruction,
+                     "MCG: log-odds of local-grid cells rebuilt from GMMs: clamped (the map's classification at the "
+                     "clamps) or observation (one sensor-model update, the literal Sec. IV-B)")
+          ->check(CLI::IsMember({"clamped", "observation"}))
+          ->capture_default_str();
       sub.add_option("--frontier", args->frontier, "frontier distance metric: euclidean or geodesic (default: the planner's)")
           ->check(CLI::IsMember({"euclidean", "geodesic"}));
       sub.add_option("--global-frontiers", args->global_frontiers,
@@ -179,6 +185,7 @@ const Command kExplore{
         config.duration_s = args->duration_s;
         config.seed = args->seed;
         config.onboard.non_keyframes = onboard::parse_non_keyframes(args->non_keyframes);
+        config.onboard.reconstruction = parse_reconstruction_certainty(args->reconstruction);
         planner::PlannerConfig& pc = config.onboard.planner;
         if (!args->frontier.empty()) pc.frontier_metric = planner::parse_frontier_metric(args->frontier);
         pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
