@@ -36,7 +36,7 @@ enum class ReconstructionCertainty {
   /// 0.971 occupied), as the cells the vehicle mapped read in an occupancy grid that saw them
   /// scan after scan. The onboard local grid's choice: with one-observation cells, the CSQMI of
   /// space the vehicle mapped and left stays near that of unknown space, and the planner is drawn
-  /// back into it whenever it re-enters the local grid (docs/mapping.md).
+  /// back into it whenever it re-enters the local grid (docs/map.md).
   Clamped,
 };
 ReconstructionCertainty parse_reconstruction_certainty(const std::string& text);  ///< observation|clamped

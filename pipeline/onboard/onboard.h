@@ -72,8 +72,8 @@ struct OnboardConfig {
   double resample_ratio = 1.0;
   /// Log-odds of the cells rebuilt from GMMs: Clamped (the map's classification at the sensor
   /// model's clamps, as cells mapped scan after scan read) or Observation (one sensor-model update,
-  /// the literal Sec. IV-B). With Observation, space mapped and left reads as almost unknown to
-  /// CSQMI when it re-enters the local grid (docs/mapping.md).
+  /// the literal Sec. IV-B). With Observation, space mapped and left reads as informative as
+  /// unknown space to CSQMI when it re-enters the local grid (docs/map.md).
   ReconstructionCertainty reconstruction = ReconstructionCertainty::Clamped;
   /// Exploration bounds (the geofence): frontiers lie inside, and with planner.keep_inside_bounds so
   /// do the paths. Must be finite and non-empty.
