@@ -6,6 +6,8 @@ set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# The static pieces also go into libgmmx.so and the Python module (cmake/GmmxInstall.cmake).
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -15,10 +17,12 @@ option(GMMX_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GMMX_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(GMMX_NATIVE "Compile for the build machine's CPU (-march=native) so the fallback uses AVX2/AVX-512" ON)
 option(GMMX_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(GMMX_BUILD_PYTHON "Build the Python module (needs pybind11: Debian python3-pybind11)" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(GmmxTargets)
 include(GmmxEmbedKernels)
+include(GmmxBuildInfo)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
@@ -40,7 +44,11 @@ endif()
 
 # kernels/: device code and per-element math shared by OpenCL C and C++.
 add_library(gmmx_kernels INTERFACE)
-target_include_directories(gmmx_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR} ${RANDOM123_INCLUDE_DIR})
+# Installed, the include root is include/gmmx ("pipeline/x.h" as inside the tree); include/ is
+# there too so that users may write <gmmx/pipeline/x.h>.
+target_include_directories(gmmx_kernels INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+                           $<BUILD_INTERFACE:${RANDOM123_INCLUDE_DIR}>
+                           $<INSTALL_INTERFACE:include/gmmx> $<INSTALL_INTERFACE:include>)
 file(GLOB GMMX_CL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cl)
 file(GLOB GMMX_CL_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.h)
 gmmx_embed_kernels(gmmx_kernel_sources
@@ -59,7 +67,9 @@ set_source_files_properties(fallback/gmm_sample.cpp PROPERTIES COMPILE_OPTIONS "
 
 # runtime/: kernel API, backend selection, OpenCL context and program cache, thread budget, timers.
 file(GLOB GMMX_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
-add_library(gmmx_runtime STATIC ${GMMX_RUNTIME_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp)
+gmmx_build_info(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/build_info_values.cpp)
+add_library(gmmx_runtime STATIC ${GMMX_RUNTIME_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp
+                                ${CMAKE_CURRENT_BINARY_DIR}/generated/build_info_values.cpp)
 target_link_libraries(gmmx_runtime PUBLIC gmmx_kernels Eigen3::Eigen TBB::tbb Threads::Threads
                                    PRIVATE gmmx_fallback)
 if(GMMX_WITH_OPENCL)
@@ -69,7 +79,9 @@ if(GMMX_WITH_OPENCL)
   target_include_directories(gmmx_runtime PRIVATE ${OPENCL_HPP_INCLUDE_DIR})
   target_link_libraries(gmmx_runtime PRIVATE OpenCL::OpenCL)
 endif()
-target_compile_definitions(gmmx_runtime PRIVATE GMMX_RANDOM123_INCLUDE_DIR="${RANDOM123_INCLUDE_DIR}")
+target_compile_definitions(gmmx_runtime PRIVATE GMMX_RANDOM123_INCLUDE_DIR="${RANDOM123_INCLUDE_DIR}"
+                           GMMX_BUILD_TYPE="${CMAKE_BUILD_TYPE}" GMMX_NATIVE_BUILD=$<BOOL:${GMMX_NATIVE}>)
+add_dependencies(gmmx_runtime gmmx_build_info)
 gmmx_set_target_properties(gmmx_runtime)
 
 # pipeline/: the system. It sees runtime/ only.
@@ -85,8 +97,14 @@ gmmx_set_target_properties(gmmx_pipeline)
 file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)
 add_executable(gmmx ${GMMX_CLI_SOURCES})
 target_link_libraries(gmmx PRIVATE gmmx_pipeline CLI11::CLI11 nlohmann_json::nlohmann_json)
-target_compile_definitions(gmmx PRIVATE GMMX_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gmmx_set_target_properties(gmmx)
+
+# The installed package: libgmmx.so, headers, CMake and pkg-config files, scripts (cmake/GmmxInstall.cmake).
+include(GmmxInstall)
+if(GMMX_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+include(GmmxPackage)
 
 if(GMMX_BUILD_TESTS)
   enable_testing()

@@ -5,6 +5,9 @@ function(gmmx_set_target_properties target)
     -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wunused -Woverloaded-virtual
     -Wnull-dereference -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough -Werror
     -fno-omit-frame-pointer
+    # Position-independent code (CMAKE_POSITION_INDEPENDENT_CODE) without symbol interposition:
+    # calls within libgmmx.so bind locally and stay inlinable, as in a non-PIC build.
+    -fno-semantic-interposition
     # The SIMD kernels pass GCC vector types between inline functions of their own translation
     # unit; on a CPU narrower than the vector (AVX2 for a 16-lane float vector) GCC notes that the
     # ABI of such a call differs from an AVX-512 build's. Nothing crosses a library boundary.

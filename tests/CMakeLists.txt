@@ -37,3 +37,4 @@ foreach(src IN LISTS GMMX_TEST_SOURCES)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
                        ENVIRONMENT "GMMX_CACHE_DIR=${CMAKE_BINARY_DIR}/cache")
 endforeach()
+add_subdirectory(install)

@@ -20,6 +20,7 @@
 #include "pipeline/sim/ray_caster.h"
 #include "pipeline/sim/world.h"
 #include "tools/gmmx/cli.h"
+#include "tools/gmmx/paths.h"
 
 extern char** environ;
 
@@ -160,7 +161,7 @@ const Command kEvaluate{
             std::printf("  %.1f m: AUC windowed %.4f, windowless %.4f\n", static_cast<double>(row.resolution_m),
                         row.auc_windowed, row.auc_windowless);
         }
-        const std::string script = std::string(GMMX_SOURCE_DIR) + "/tools/scripts/report.py";
+        const std::string script = scripts_dir() + "/report.py";
         if (fs::exists(script) && fs::exists("/usr/bin/python3")) {
           const std::string cmd = "/usr/bin/python3 '" + script + "' '" + args->out + "'";
           if ((std::fflush(stdout), std::system(cmd.c_str())) != 0) std::fprintf(stderr, "gmmx: the report script failed\n");

@@ -9,10 +9,13 @@
 
 #include <nlohmann/json.hpp>
 
+#include "pipeline/config/config_fields.h"
 #include "pipeline/explore/explorer.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "pipeline/map/gmm_sampling.h"
 #include "tools/gmmx/cli.h"
+#include "tools/gmmx/config_option.h"
+#include "tools/gmmx/paths.h"
 
 namespace gmmx::cli {
 namespace {
@@ -69,12 +72,6 @@ struct ExploreArgs {
   std::string bounds;
   std::string after_complete = "stop";
 };
-
-/// The script directory: beside the source tree the binary was built from, or GMMX_SCRIPTS_DIR.
-std::string scripts_dir() {
-  if (const char* d = std::getenv("GMMX_SCRIPTS_DIR"); d && *d) return d;
-  return std::string(GMMX_SOURCE_DIR) + "/tools/scripts";
-}
 
 void write_outputs(const explore::Explorer& ex, const std::string& out, const ExploreArgs& args, rt::Runtime& runtime,
                    bool quiet) {
@@ -162,7 +159,25 @@ const Command kExplore{
                      "once no reachable frontier is left: stop the run, return to the start, or continue")
           ->check(CLI::IsMember({"stop", "return", "continue"}))
           ->capture_default_str();
-      return [args, &globals] {
+      auto config_file = std::make_shared<ConfigFileOption>(sub);
+      return [args, config_file, &globals] {
+        // The config: defaults, then --config, then the options given (config_option.h).
+        explore::ExplorerConfig config;
+        config_file->load(config);
+        const auto given = [&](const char* name) { return config_file->given(name); };
+        if (given("--mode")) config.onboard.mode = onboard::parse_mode(args->mode);
+        if (given("--duration")) config.duration_s = args->duration_s;
+        if (given("--seed")) config.seed = args->seed;
+        if (given("--non-keyframes")) config.onboard.non_keyframes = onboard::parse_non_keyframes(args->non_keyframes);
+        if (given("--reconstruction")) config.onboard.reconstruction = parse_reconstruction_certainty(args->reconstruction);
+        planner::PlannerConfig& pc = config.onboard.planner;
+        if (given("--frontier")) pc.frontier_metric = planner::parse_frontier_metric(args->frontier);
+        if (given("--global-frontiers"))
+          pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
+        if (given("--bounds")) config.bounds = explore::parse_bounds(args->bounds);
+        if (given("--after-complete")) config.after_complete = explore::parse_after_complete(args->after_complete);
+        args->seed = config.seed;  // the world and the map cloud use the run's seed too
+
         rt::Runtime runtime(globals.runtime_options());
         const sim::World world = sim::load_world(args->world, args->seed);
         sim::StartPose start;
@@ -179,22 +194,12 @@ const Command kExplore{
                                         std::to_string(world.starts.size()) + " start poses");
           start = world.starts[static_cast<std::size_t>(args->start)];
         }
-        const int start_index = args->start_pose.empty() ? args->start : -1;
-        explore::ExplorerConfig config;
-        config.onboard.mode = onboard::parse_mode(args->mode);
-        config.duration_s = args->duration_s;
-        config.seed = args->seed;
-        config.onboard.non_keyframes = onboard::parse_non_keyframes(args->non_keyframes);
-        config.onboard.reconstruction = parse_reconstruction_certainty(args->reconstruction);
-        planner::PlannerConfig& pc = config.onboard.planner;
-        if (!args->frontier.empty()) pc.frontier_metric = planner::parse_frontier_metric(args->frontier);
-        pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
-        if (!args->bounds.empty()) config.bounds = explore::parse_bounds(args->bounds);
-        config.after_complete = explore::parse_after_complete(args->after_complete);
-        config.start_index = start_index;
+        config.start_index = args->start_pose.empty() ? args->start : -1;
+        if (config_file->dump(config)) return 0;
 
         explore::Explorer explorer(runtime, world, start, config);
         RunRecorder recorder(args->out);
+        io::write_file_bytes((std::filesystem::path(args->out) / "config.json").string(), config::dump(explorer.config()));
         const bool tty = isatty(fileno(stderr)) != 0;
         const bool quiet = globals.quiet;
         int last_decile = -1;

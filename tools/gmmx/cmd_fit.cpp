@@ -8,12 +8,14 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/config/config_fields.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "pipeline/map/link.h"
 #include "pipeline/mapping/fit_scan.h"
 #include "pipeline/mapping/gmm_json.h"
 #include "pipeline/mapping/synthetic_scan.h"
 #include "tools/gmmx/cli.h"
+#include "tools/gmmx/config_option.h"
 
 namespace gmmx::cli {
 namespace {
@@ -51,8 +53,8 @@ std::string window_stats(const std::vector<mapping::WindowSummary>& ws) {
   return buf;
 }
 
-nlohmann::json summary_json(const mapping::FitResult& r, const SensorModel& sensor, const mapping::MappingConfig& cfg,
-                            const std::string& source, const std::string& backend) {
+nlohmann::json summary_json(const mapping::FitResult& r, const config::FitConfig& cfg, const std::string& source,
+                            const std::string& backend) {
   auto windows = [](const std::vector<mapping::WindowSummary>& ws) {
     nlohmann::json a = nlohmann::json::array();
     for (const auto& w : ws)
@@ -65,15 +67,7 @@ nlohmann::json summary_json(const mapping::FitResult& r, const SensorModel& sens
   };
   return {{"source", source},
           {"backend", backend},
-          {"config",
-           {{"r_max_m", sensor.r_max_m},
-            {"windows", cfg.windows},
-            {"components", cfg.components},
-            {"tol", cfg.em.tol},
-            {"max_iter", cfg.em.max_iter},
-            {"reg_covar", cfg.em.reg_covar},
-            {"seed", cfg.em.seed},
-            {"kmeans_iter", cfg.em.kmeans_iter}}},
+          {"config", config::to_json(cfg)},
           {"dropped_non_finite", r.dropped_non_finite},
           {"dropped_zero_range", r.dropped_zero_range},
           {"occupied_windows", windows(r.occupied_windows)},
@@ -91,8 +85,7 @@ struct FitOptions {
   bool synthetic = false;
   std::string pose;
   std::string out;
-  SensorModel sensor;
-  mapping::MappingConfig cfg;
+  gmmx::config::FitConfig config;
 };
 
 const Command kFit{
@@ -103,18 +96,21 @@ const Command kFit{
       sub.add_flag("--synthetic", o->synthetic, "use the built-in synthetic VLP-16 scan of a room instead of a file");
       sub.add_option("--pose", o->pose, "sensor pose T_W_S as x,y,z,qw,qx,qy,qz (default: identity)");
       sub.add_option("--out", o->out, "output keyframe: FILE.json (JSON) or FILE.gmmx (link format v1 map file)");
-      sub.add_option("--windows", o->cfg.windows, "windows W per GMM (paper: 10)")->check(CLI::Range(1, 100000));
-      sub.add_option("--components", o->cfg.components, "components M per window (paper: 10)")->check(CLI::Range(1, 100000));
-      sub.add_option("--rmax", o->sensor.r_max_m, "mapping range r_max in m (paper: 5)")->check(positive_number());
-      sub.add_option("--tol", o->cfg.em.tol, "EM tolerance on the mean log-likelihood change (default 1e-3)")
+      sub.add_option("--windows", o->config.mapping.windows, "windows W per GMM (paper: 10)")->check(CLI::Range(1, 100000));
+      sub.add_option("--components", o->config.mapping.components, "components M per window (paper: 10)")->check(CLI::Range(1, 100000));
+      sub.add_option("--rmax", o->config.sensor.r_max_m, "mapping range r_max in m (paper: 5)")->check(positive_number());
+      sub.add_option("--tol", o->config.mapping.em.tol, "EM tolerance on the mean log-likelihood change (default 1e-3)")
           ->check(non_negative_number());
-      sub.add_option("--max-iter", o->cfg.em.max_iter, "EM iteration limit (default 100)")->check(CLI::Range(1, 1000000));
-      sub.add_option("--reg-covar", o->cfg.em.reg_covar, "added to covariance diagonals, m^2 (default 1e-6)")
+      sub.add_option("--max-iter", o->config.mapping.em.max_iter, "EM iteration limit (default 100)")->check(CLI::Range(1, 1000000));
+      sub.add_option("--reg-covar", o->config.mapping.em.reg_covar, "added to covariance diagonals, m^2 (default 1e-6)")
           ->check(non_negative_number());
-      sub.add_option("--seed", o->cfg.em.seed, "seed of the k-means++ initialisation (default 0)");
-      sub.add_option("--kmeans-iter", o->cfg.em.kmeans_iter, "Lloyd iterations after k-means++ seeding (default 5)")
+      sub.add_option("--seed", o->config.mapping.em.seed, "seed of the k-means++ initialisation (default 0)");
+      sub.add_option("--kmeans-iter", o->config.mapping.em.kmeans_iter, "Lloyd iterations after k-means++ seeding (default 5)")
           ->check(CLI::Range(0, 1000));
-      return [o, &globals]() -> int {
+      auto config_file = std::make_shared<ConfigFileOption>(sub);
+      return [o, config_file, &globals]() -> int {
+        config_file->load(o->config);
+        if (config_file->dump(o->config)) return 0;
         if (o->synthetic == !o->scan.empty())
           throw std::invalid_argument("give exactly one of SCAN or --synthetic");
         rt::Runtime runtime(globals.runtime_options());
@@ -131,11 +127,11 @@ const Command kFit{
           source = o->scan;
         }
         if (!o->pose.empty()) frame.T_W_S = parse_pose(o->pose);
-        const auto r = mapping::fit_scan(runtime, frame, o->sensor, o->cfg);
+        const auto r = mapping::fit_scan(runtime, frame, o->config.sensor, o->config.mapping);
         if (!globals.quiet) {
           std::printf("scan: %s: %ld returns, %ld no-return beams; %lu occupied, %lu free points (r_max %.2f m); dropped %lu non-finite, %lu zero-range\n",
                       source.c_str(), static_cast<long>(frame.points.cols()), static_cast<long>(frame.no_return_dirs.cols()),
-                      static_cast<unsigned long>(r.occupied.support), static_cast<unsigned long>(r.free.support), o->sensor.r_max_m,
+                      static_cast<unsigned long>(r.occupied.support), static_cast<unsigned long>(r.free.support), o->config.sensor.r_max_m,
                       static_cast<unsigned long>(r.dropped_non_finite + dropped_in_file),
                       static_cast<unsigned long>(r.dropped_zero_range));
           std::printf("backend: %s\n", runtime.describe().c_str());
@@ -152,7 +148,7 @@ const Command kFit{
           if (const auto dir = std::filesystem::path(o->out).parent_path(); !dir.empty())
             std::filesystem::create_directories(dir);
           if (ext == ".json") {
-            mapping::write_keyframe_json(o->out, kf, summary_json(r, o->sensor, o->cfg, source, runtime.describe()));
+            mapping::write_keyframe_json(o->out, kf, summary_json(r, o->config, source, runtime.describe()));
           } else if (ext == ".gmmx") {
             link::save_map(o->out, std::span<const Keyframe>(&kf, 1));
           } else {

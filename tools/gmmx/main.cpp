@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "pipeline/io/input_limits.h"
+#include "runtime/build_info.h"
 #include "tools/gmmx/cli.h"
 
 namespace gmmx::cli {
@@ -97,6 +98,8 @@ int main(int argc, char** argv) {
   CLI::App app{"gmmx: communication-efficient 3D exploration with Gaussian mixture model maps"};
   app.require_subcommand(1);
   app.fallthrough();
+  app.set_version_flag("--version", [] { return gmmx::rt::describe_build(); },
+                       "print the version, source revision, build options, CPU features and OpenCL devices");
   Globals globals;
   app.add_option("--backend", globals.backend, "compute backend: auto, cpu or opencl (env GMMX_BACKEND)")
       ->check(CLI::IsMember({"auto", "cpu", "opencl"}, CLI::ignore_case));

@@ -1,0 +1,27 @@
+#pragma once
+// What this build of gmmx is: version, source revision, build type, the vector ISA the CPU
+// fallback was compiled for, and whether the OpenCL backend is compiled in (`gmmx --version`,
+// Python gmmx.build_info()).
+#include <string>
+#include <string_view>
+
+namespace gmmx::rt {
+
+struct BuildInfo {
+  std::string_view version;       ///< project version, "MAJOR.MINOR.PATCH"
+  std::string_view git_describe;  ///< `git describe --always --dirty --tags` at build time, or "unknown"
+  std::string_view build_type;    ///< CMAKE_BUILD_TYPE ("Release", "Debug", ...)
+  std::string_view compiled_isa;  ///< the fallback's vector ISA (fallback/simd.h): "avx512f", "avx2+fma", ...
+  bool native = false;            ///< built with GMMX_NATIVE (-march=native): runs only on CPUs like the build machine's
+  bool opencl = false;            ///< the OpenCL backend is compiled in (GMMX_WITH_OPENCL)
+};
+const BuildInfo& build_info();
+
+/// The vector extensions this CPU offers among those gmmx can use, e.g. "avx512f avx2 fma sse4.2".
+std::string cpu_features();
+
+/// Several lines for `gmmx --version`: the build info, this CPU's features and the OpenCL devices
+/// found (or why there are none).
+std::string describe_build();
+
+}  // namespace gmmx::rt
