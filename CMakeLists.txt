@@ -99,13 +99,6 @@ add_executable(gmmx ${GMMX_CLI_SOURCES})
 target_link_libraries(gmmx PRIVATE gmmx_pipeline CLI11::CLI11 nlohmann_json::nlohmann_json)
 gmmx_set_target_properties(gmmx)
 
-# The installed package: libgmmx.so, headers, CMake and pkg-config files, scripts (cmake/GmmxInstall.cmake).
-include(GmmxInstall)
-if(GMMX_BUILD_PYTHON)
-  add_subdirectory(python)
-endif()
-include(GmmxPackage)
-
 if(GMMX_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
@@ -113,3 +106,10 @@ endif()
 if(GMMX_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# The installed package: libgmmx.so, headers, CMake and pkg-config files, scripts (cmake/GmmxInstall.cmake).
+include(GmmxInstall)
+if(GMMX_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+include(GmmxPackage)

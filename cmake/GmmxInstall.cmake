@@ -20,6 +20,25 @@ target_include_directories(gmmx_shared INTERFACE
 if(GMMX_WITH_OPENCL)
   target_compile_definitions(gmmx_shared INTERFACE GMMX_HAVE_OPENCL=1)
 endif()
+# Eigen's alignment is part of the ABI and follows the ISA: with -march=native on an AVX machine a
+# fixed-size Eigen member is 32-byte aligned and heap blocks carry Eigen's own alignment header, so
+# a user compiled for plain x86-64 would lay out Pose and free Points differently. The installed
+# interface fixes both alignments to the library's values (any ISA can use a larger alignment).
+set(GMMX_EIGEN_ALIGN_FLAGS "")
+if(GMMX_NATIVE)
+  set(GMMX_EIGEN_ALIGN_FLAGS -march=native)
+endif()
+try_run(GMMX_EIGEN_ALIGN_RUN GMMX_EIGEN_ALIGN_COMPILED ${CMAKE_CURRENT_BINARY_DIR}/eigen-alignment
+        ${CMAKE_CURRENT_LIST_DIR}/templates/eigen_alignment.cpp
+        COMPILE_DEFINITIONS ${GMMX_EIGEN_ALIGN_FLAGS} LINK_LIBRARIES Eigen3::Eigen
+        RUN_OUTPUT_VARIABLE GMMX_EIGEN_ALIGN)
+if(NOT GMMX_EIGEN_ALIGN_COMPILED OR NOT GMMX_EIGEN_ALIGN_RUN EQUAL 0)
+  message(FATAL_ERROR "cannot determine Eigen's alignment (cmake/templates/eigen_alignment.cpp)")
+endif()
+list(GET GMMX_EIGEN_ALIGN 0 GMMX_EIGEN_MAX_ALIGN)
+list(GET GMMX_EIGEN_ALIGN 1 GMMX_EIGEN_STATIC_ALIGN)
+set(GMMX_EIGEN_DEFINITIONS EIGEN_MAX_ALIGN_BYTES=${GMMX_EIGEN_MAX_ALIGN} EIGEN_MAX_STATIC_ALIGN_BYTES=${GMMX_EIGEN_STATIC_ALIGN})
+target_compile_definitions(gmmx_shared INTERFACE ${GMMX_EIGEN_DEFINITIONS})
 set_target_properties(gmmx_shared PROPERTIES OUTPUT_NAME gmmx EXPORT_NAME gmmx
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 add_library(gmmx::gmmx ALIAS gmmx_shared)
@@ -53,9 +72,9 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gmmxConfig.cmake ${CMAKE_CURRENT_BINAR
 # gmmx.pc, relocatable: the prefix is found from the .pc file's own directory.
 file(RELATIVE_PATH GMMX_PC_TO_PREFIX ${CMAKE_INSTALL_FULL_LIBDIR}/pkgconfig ${CMAKE_INSTALL_PREFIX})
 string(REGEX REPLACE "/$" "" GMMX_PC_TO_PREFIX "${GMMX_PC_TO_PREFIX}")
-set(GMMX_PC_CFLAGS "")
+set(GMMX_PC_CFLAGS "-DEIGEN_MAX_ALIGN_BYTES=${GMMX_EIGEN_MAX_ALIGN} -DEIGEN_MAX_STATIC_ALIGN_BYTES=${GMMX_EIGEN_STATIC_ALIGN}")
 if(GMMX_WITH_OPENCL)
-  set(GMMX_PC_CFLAGS "-DGMMX_HAVE_OPENCL=1")
+  string(APPEND GMMX_PC_CFLAGS " -DGMMX_HAVE_OPENCL=1")
 endif()
 configure_file(${CMAKE_CURRENT_LIST_DIR}/templates/gmmx.pc.in ${CMAKE_CURRENT_BINARY_DIR}/gmmx.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gmmx.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig COMPONENT library)

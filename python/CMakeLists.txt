@@ -1,6 +1,11 @@
 # The Python module gmmx (pybind11 from Debian's python3-pybind11): _gmmx, the compiled part, is
 # built into ${CMAKE_BINARY_DIR}/python/gmmx beside links to the pure-Python files, so
 # PYTHONPATH=<build>/python imports the package from the build tree; setup.py installs it.
+if(GMMX_SANITIZE)
+  # An extension module built with ASan only loads with the ASan runtime preloaded into Python.
+  message(STATUS "gmmx: Python module skipped in sanitizer builds")
+  return()
+endif()
 set(GMMX_PYTHON /usr/bin/python3 CACHE FILEPATH "Python interpreter the module is built for and tested with")
 set(PYBIND11_FINDPYTHON ON)
 set(Python_EXECUTABLE ${GMMX_PYTHON})

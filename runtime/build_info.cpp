@@ -4,11 +4,6 @@
 #include "runtime/runtime.h"
 
 namespace gmmx::rt {
-namespace detail {
-extern const char* const kVersion;  // generated (cmake/GmmxBuildInfoScript.cmake)
-extern const char* const kGitDescribe;
-}  // namespace detail
-
 const BuildInfo& build_info() {
   static const BuildInfo info{detail::kVersion, detail::kGitDescribe, GMMX_BUILD_TYPE, fallback::simd_isa(),
                               GMMX_NATIVE_BUILD != 0,
@@ -44,13 +39,13 @@ std::string describe_build() {
   s += "build: " + std::string(b.build_type) + ", fallback ISA " + std::string(b.compiled_isa) +
        (b.native ? " (-march=native)" : " (portable)") + "\n";
   s += "cpu: " + cpu_features() + "\n";
-  if (!b.opencl) return s + "opencl: not compiled in (GMMX_WITH_OPENCL=OFF)\n";
+  if (!b.opencl) return s + "opencl: not compiled in (GMMX_WITH_OPENCL=OFF)";
   std::string error;
   const auto devices = list_opencl_devices(&error);
   s += "opencl: compiled in, " + std::to_string(devices.size()) + (devices.size() == 1 ? " device" : " devices");
   if (devices.empty() && !error.empty()) s += " (" + error + ")";
   for (const auto& d : devices) s += "\n  " + std::to_string(d.index) + ": " + d.name + " [" + d.platform + "]";
-  return s + "\n";
+  return s;
 }
 
 }  // namespace gmmx::rt

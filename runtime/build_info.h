@@ -17,10 +17,15 @@ struct BuildInfo {
 };
 const BuildInfo& build_info();
 
+namespace detail {
+extern const char* const kVersion;      // generated at build time (cmake/GmmxBuildInfoScript.cmake)
+extern const char* const kGitDescribe;
+}  // namespace detail
+
 /// The vector extensions this CPU offers among those gmmx can use, e.g. "avx512f avx2 fma sse4.2".
 std::string cpu_features();
 
-/// Several lines for `gmmx --version`: the build info, this CPU's features and the OpenCL devices
+/// Several lines (no final newline) for `gmmx --version`: the build info, this CPU's features and the OpenCL devices
 /// found (or why there are none).
 std::string describe_build();
 

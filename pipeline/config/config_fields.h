@@ -56,6 +56,7 @@ GMMX_CONFIG_ENUM(explore::AfterComplete, 3, {explore::AfterComplete::Stop, "stop
                  {explore::AfterComplete::Return, "return"}, {explore::AfterComplete::Continue, "continue"});
 GMMX_CONFIG_ENUM(ReconstructionCertainty, 2, {ReconstructionCertainty::Observation, "observation"},
                  {ReconstructionCertainty::Clamped, "clamped"});
+GMMX_CONFIG_ENUM(sim::TraceMode, 2, {sim::TraceMode::Single, "single"}, {sim::TraceMode::Packet16, "packet16"});
 #undef GMMX_CONFIG_ENUM
 
 #define GMMX_CONFIG_FIELDS(T, ...)       \
@@ -108,7 +109,7 @@ GMMX_CONFIG_FIELDS(onboard::OnboardConfig, v("mode", c.mode); v("seed", c.seed);
 GMMX_CONFIG_FIELDS(sim::LidarConfig, v("beams", c.beams); v("elevation_min_deg", c.elevation_min_deg);
                    v("elevation_max_deg", c.elevation_max_deg); v("azimuth_samples", c.azimuth_samples);
                    v("rate_hz", c.rate_hz); v("max_range_m", c.max_range_m); v("min_range_m", c.min_range_m);
-                   v("range_noise_std_m", c.range_noise_std_m); v("seed", c.seed););
+                   v("range_noise_std_m", c.range_noise_std_m); v("seed", c.seed); v("trace_mode", c.trace_mode););
 GMMX_CONFIG_FIELDS(explore::ExplorerConfig, v("onboard", c.onboard); v("duration_s", c.duration_s); v("seed", c.seed);
                    v("lidar", c.lidar); v("bounds", c.bounds); v("metrics_period_s", c.metrics_period_s);
                    v("vehicle_radius_m", c.vehicle_radius_m); v("start_free_radius_m", c.start_free_radius_m);

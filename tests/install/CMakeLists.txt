@@ -1,5 +1,9 @@
 # Install test: `cmake --install` into a temporary prefix (a copy, seconds), then a downstream
-# project built against it with find_package(gmmx) and with pkg-config.
+# project built against it with find_package(gmmx) and with pkg-config. Not in sanitizer builds:
+# the consumer would need the ASan runtime first in its libraries.
+if(GMMX_SANITIZE)
+  return()
+endif()
 set(GMMX_INSTALL_WORK ${CMAKE_BINARY_DIR}/install-test)
 set(GMMX_INSTALL_SCAN ${PROJECT_SOURCE_DIR}/../shared/data/velodyne-hdl32/251370668.pcd)
 set(run ${CMAKE_CURRENT_SOURCE_DIR}/run_consumer)
