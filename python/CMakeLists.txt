@@ -31,6 +31,10 @@ if(GMMX_BUILD_TESTS)
            COMMAND ${GMMX_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   set_tests_properties(python_gmmx PROPERTIES TIMEOUT 600
     ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;GMMX_CLI=$<TARGET_FILE:gmmx>;GMMX_SHARED_DATA=${PROJECT_SOURCE_DIR}/../shared/data;GMMX_BACKEND=cpu;GMMX_CACHE_DIR=${CMAKE_BINARY_DIR}/cache")
+  # The example (it skips with a message when ../shared/data is absent).
+  add_test(NAME python_example_fit_velodyne
+           COMMAND ${GMMX_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/examples/fit_velodyne.py --out ${CMAKE_BINARY_DIR}/velodyne_gmm.png)
+  set_tests_properties(python_example_fit_velodyne PROPERTIES TIMEOUT 300 ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python")
   add_test(NAME python_pip_install
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/pip_install_test ${GMMX_PYTHON} ${CMAKE_BINARY_DIR} ${CMAKE_BINARY_DIR}/pip-test)
   set_tests_properties(python_pip_install PROPERTIES TIMEOUT 300)

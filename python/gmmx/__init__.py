@@ -58,8 +58,8 @@ def fit_scan(points, pose=None, config: Optional[Dict[str, Any]] = None, runtime
              id: int = 0, t: float = 0.0) -> Keyframe:
     """Fits one scan to a keyframe's occupied and free GMMs (Section IV-A), as ``gmmx fit`` does.
 
-    points: (N, 3) returns in the sensor frame, in scan order (float32 is used in place, other
-    dtypes are converted). pose: 4 x 4 sensor-to-world transform (default identity). config: a
+    points: (N, 3) returns in the sensor frame, in scan order (C-ordered float32 is copied once
+    into the scan; other dtypes are converted first). pose: 4 x 4 sensor-to-world transform (default identity). config: a
     dict like ``default_config('fit')`` ({'sensor': {...}, 'mapping': {...}}).
     """
     return _gmmx._fit_scan(points, None if pose is None else _np.asarray(pose, dtype=_np.float64),

@@ -1,7 +1,8 @@
 // gmmx._gmmx: the Python bindings (pybind11). Arrays cross as numpy float32/float64 arrays: inputs
-// are read in place when they already have the right dtype and layout (an N x 3 C-order float32
-// array is the same memory as gmmx's 3 x N column-major Points), outputs are numpy arrays that own
-// their data or, for a mixture's means and weights, views into the mixture. Long calls release the
+// need no conversion when they already have the right dtype and layout (an N x 3 C-order float32
+// array has the bytes of gmmx's 3 x N column-major Points and is memcpy'd into the scan), outputs
+// are numpy arrays that own their data or, for a mixture's fields and a reconstruction's grid,
+// read-only views into the C++ object. Long calls release the
 // GIL. C++ exceptions become Python exceptions with the same message (std::invalid_argument:
 // ValueError, std::runtime_error and io::FormatError: RuntimeError).
 #include <cstring>
