@@ -16,7 +16,8 @@ if(NOT pybind11_FOUND)
 endif()
 
 set(GMMX_PYTHON_PACKAGE ${CMAKE_BINARY_DIR}/python/gmmx)
-pybind11_add_module(_gmmx MODULE src/module.cpp)
+# NO_EXTRAS: no LTO (the static libraries it links are not LTO objects; it only slowed the link).
+pybind11_add_module(_gmmx MODULE NO_EXTRAS src/module.cpp)
 target_link_libraries(_gmmx PRIVATE gmmx_pipeline)
 set_target_properties(_gmmx PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${GMMX_PYTHON_PACKAGE})
 gmmx_set_target_properties(_gmmx)
