@@ -67,9 +67,8 @@ set_source_files_properties(fallback/gmm_sample.cpp PROPERTIES COMPILE_OPTIONS "
 
 # runtime/: kernel API, backend selection, OpenCL context and program cache, thread budget, timers.
 file(GLOB GMMX_RUNTIME_SOURCES CONFIGURE_DEPENDS runtime/*.cpp)
-gmmx_build_info(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/build_info_values.cpp)
-add_library(gmmx_runtime STATIC ${GMMX_RUNTIME_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp
-                                ${CMAKE_CURRENT_BINARY_DIR}/generated/build_info_values.cpp)
+list(FILTER GMMX_RUNTIME_SOURCES EXCLUDE REGEX "/build_info\\.cpp$")  # in gmmx_build_info_values below
+add_library(gmmx_runtime STATIC ${GMMX_RUNTIME_SOURCES} ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp)
 target_link_libraries(gmmx_runtime PUBLIC gmmx_kernels Eigen3::Eigen TBB::tbb Threads::Threads
                                    PRIVATE gmmx_fallback)
 if(GMMX_WITH_OPENCL)
@@ -79,10 +78,16 @@ if(GMMX_WITH_OPENCL)
   target_include_directories(gmmx_runtime PRIVATE ${OPENCL_HPP_INCLUDE_DIR})
   target_link_libraries(gmmx_runtime PRIVATE OpenCL::OpenCL)
 endif()
-target_compile_definitions(gmmx_runtime PRIVATE GMMX_RANDOM123_INCLUDE_DIR="${RANDOM123_INCLUDE_DIR}"
-                           GMMX_BUILD_TYPE="${CMAKE_BUILD_TYPE}" GMMX_NATIVE_BUILD=$<BOOL:${GMMX_NATIVE}>)
-add_dependencies(gmmx_runtime gmmx_build_info)
+target_compile_definitions(gmmx_runtime PRIVATE GMMX_RANDOM123_INCLUDE_DIR="${RANDOM123_INCLUDE_DIR}")
 gmmx_set_target_properties(gmmx_runtime)
+# runtime/build_info.cpp and the source revision, an object library of their own: the revision
+# changes with every commit, and only what calls rt::build_info() links them (the CLI, libgmmx.so,
+# the Python module, test_config), so a commit relinks only those.
+gmmx_build_info(gmmx_build_info_values OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/build_info_values.cpp)
+target_sources(gmmx_build_info_values PRIVATE runtime/build_info.cpp)
+target_link_libraries(gmmx_build_info_values PRIVATE gmmx_runtime gmmx_fallback)
+target_compile_definitions(gmmx_build_info_values PRIVATE GMMX_BUILD_TYPE="${CMAKE_BUILD_TYPE}"
+                           GMMX_NATIVE_BUILD=$<BOOL:${GMMX_NATIVE}>)
 
 # pipeline/: the system. It sees runtime/ only.
 file(GLOB_RECURSE GMMX_PIPELINE_SOURCES CONFIGURE_DEPENDS pipeline/*.cpp)
@@ -96,7 +101,7 @@ gmmx_set_target_properties(gmmx_pipeline)
 # tools/: the gmmx command line.
 file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)
 add_executable(gmmx ${GMMX_CLI_SOURCES})
-target_link_libraries(gmmx PRIVATE gmmx_pipeline CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(gmmx PRIVATE gmmx_pipeline gmmx_build_info_values CLI11::CLI11 nlohmann_json::nlohmann_json)
 gmmx_set_target_properties(gmmx)
 
 if(GMMX_BUILD_TESTS)

@@ -11,7 +11,7 @@ include(CMakePackageConfigHelpers)
 # archives themselves then add nothing: every symbol is already defined).
 add_library(gmmx_shared SHARED $<TARGET_OBJECTS:gmmx_pipeline> $<TARGET_OBJECTS:gmmx_runtime>
                                $<TARGET_OBJECTS:gmmx_fallback>)
-target_link_libraries(gmmx_shared PRIVATE gmmx_pipeline)
+target_link_libraries(gmmx_shared PRIVATE gmmx_pipeline gmmx_build_info_values)
 target_link_libraries(gmmx_shared INTERFACE Eigen3::Eigen TBB::tbb nlohmann_json::nlohmann_json Threads::Threads)
 target_link_options(gmmx_shared PRIVATE -Wl,--no-undefined)
 target_include_directories(gmmx_shared INTERFACE

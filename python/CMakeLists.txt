@@ -18,7 +18,7 @@ endif()
 set(GMMX_PYTHON_PACKAGE ${CMAKE_BINARY_DIR}/python/gmmx)
 # NO_EXTRAS: no LTO (the static libraries it links are not LTO objects; it only slowed the link).
 pybind11_add_module(_gmmx MODULE NO_EXTRAS src/module.cpp)
-target_link_libraries(_gmmx PRIVATE gmmx_pipeline)
+target_link_libraries(_gmmx PRIVATE gmmx_pipeline gmmx_build_info_values)
 set_target_properties(_gmmx PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${GMMX_PYTHON_PACKAGE})
 gmmx_set_target_properties(_gmmx)
 file(MAKE_DIRECTORY ${GMMX_PYTHON_PACKAGE})

@@ -195,6 +195,11 @@ TEST(ConfigCli, FitDumpsItsDefaults) {
   EXPECT_EQ(cli_json("fit --synthetic --dump-config -"), to_json(FitConfig{}));
 }
 
+TEST(ConfigCli, ConfigDumpPrintsTheDefaults) {
+  EXPECT_EQ(cli_json("config --dump fit"), to_json(FitConfig{}));
+  EXPECT_EQ(cli_json("config --dump explore"), to_json(explore::ExplorerConfig{}));
+}
+
 TEST(ConfigCli, FlagsOverrideTheFileWhichOverridesTheDefaults) {
   const std::string dir = test::temp_dir("config_cli");
   const std::string file = dir + "/fit.json";

@@ -1,3 +1,7 @@
+# test_config compares rt::build_info() with `gmmx --version`: the revision object is linked only
+# where it is used (CMakeLists.txt).
+target_link_libraries(test_config PRIVATE gmmx_build_info_values)
+
 # Install test: `cmake --install` into a temporary prefix (a copy, seconds), then a downstream
 # project built against it with find_package(gmmx) and with pkg-config. Not in sanitizer builds:
 # the consumer would need the ASan runtime first in its libraries.
