@@ -128,6 +128,20 @@ TEST(CliRobustness, EveryWriterReportsAFullDisk) {
   }
 }
 
+TEST(CliRobustness, ExploreReportsEveryFailedWriteOfItsRunFiles) {
+  // The CSVs, the ledger and the profile were written unchecked: a full disk gave a run that
+  // printed its outputs and exited 0.
+  for (const std::string name : {"trajectory.csv", "metrics.csv", "plans.csv", "ledger.csv", "profile.txt", "summary.json"}) {
+    const std::string out_dir = test::temp_dir("cli_explore_full");
+    std::filesystem::create_symlink("/dev/full", std::filesystem::path(out_dir) / name);
+    std::string out;
+    EXPECT_EQ(gmmx_cli("explore --world box-room --duration 1 --no-plots --cloud-points 0 --out " + out_dir, &out), 1)
+        << name << ": " << out;
+    EXPECT_THAT(out, HasSubstr("cannot write " + out_dir + "/" + name + ": No space left on device")) << out;
+    EXPECT_THAT(out, Not(HasSubstr("outputs in"))) << out;
+  }
+}
+
 TEST(CliRobustness, AnUnknownCommandIsAnErrorEvenWithHelp) {
   std::string out;
   EXPECT_NE(gmmx_cli("receive --help", &out), 0) << out;

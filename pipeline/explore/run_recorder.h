@@ -101,21 +101,35 @@ struct RunSummary {
 nlohmann::json to_json(const RunSummary& s);
 
 /// Streams the CSVs as the run goes (flushed every metrics row) and writes summary.json at the end.
-/// Throws std::runtime_error if a file cannot be written.
+/// Every write is checked: a file that cannot be created or written (a full disk, an I/O error)
+/// throws std::runtime_error "cannot write <path>: <reason from errno>", so a run never ends as a
+/// success with a truncated file.
 class RunRecorder {
  public:
   explicit RunRecorder(const std::string& out_dir);
   void trajectory(const TrajectorySample& s);
   void metrics(const MetricsSample& s);
   void plan(const PlanSample& s);
+  /// Flushes the CSVs (checked) and writes summary.json.
   void summary(const RunSummary& s);
+  /// Writes `content` as <out_dir>/<name> (the ledger, the profile table) with the same checks.
+  void write_file(const std::string& name, const std::string& content) const;
   const std::string& dir() const { return dir_; }
 
  private:
+  /// A CSV of the run: its stream and the path its errors name.
+  struct Csv {
+    std::string path;
+    std::ofstream out;
+    explicit Csv(std::string file);
+    /// Throws if a write since the stream was last good failed.
+    void check() const;
+    void flush();
+  };
   std::string dir_;
-  std::ofstream trajectory_;
-  std::ofstream metrics_;
-  std::ofstream plans_;
+  Csv trajectory_;
+  Csv metrics_;
+  Csv plans_;
 };
 
 }  // namespace gmmx

@@ -76,8 +76,9 @@ std::string scripts_dir() {
   return std::string(GMMX_SOURCE_DIR) + "/tools/scripts";
 }
 
-void write_outputs(const explore::Explorer& ex, const std::string& out, const ExploreArgs& args, rt::Runtime& runtime,
-                   bool quiet) {
+void write_outputs(const explore::Explorer& ex, const RunRecorder& recorder, const ExploreArgs& args,
+                   rt::Runtime& runtime, bool quiet) {
+  const std::string& out = recorder.dir();
   namespace fs = std::filesystem;
   const auto& keyframes = ex.gmm_map().keyframes();
   if (!keyframes.empty()) {
@@ -102,13 +103,11 @@ void write_outputs(const explore::Explorer& ex, const std::string& out, const Ex
     io::write_point_cloud((fs::path(out) / "og_voxels.ply").string(), cloud);
   }
   {
-    std::ofstream f(fs::path(out) / "ledger.csv");
-    ex.ledger().write_csv(f);
+    std::ostringstream ledger;
+    ex.ledger().write_csv(ledger);
+    recorder.write_file("ledger.csv", ledger.str());
   }
-  {
-    std::ofstream f(fs::path(out) / "profile.txt");
-    f << runtime.profiler().table();
-  }
+  recorder.write_file("profile.txt", runtime.profiler().table());
   if (args.plots) {
     const std::string script = scripts_dir() + "/plot_run.py";
     if (!fs::exists(script) || !fs::exists("/usr/bin/python3")) {
@@ -215,7 +214,7 @@ const Command kExplore{
         };
         const RunSummary summary = args->realtime ? explorer.run_realtime(&recorder, progress) : explorer.run(&recorder, progress);
         if (tty && !quiet) std::fprintf(stderr, "\n");
-        write_outputs(explorer, args->out, *args, runtime, quiet);
+        write_outputs(explorer, recorder, *args, runtime, quiet);
         std::printf("%s exploration of %s from %s: %.0f s simulated in %.1f s wall (%s)\n", summary.mode.c_str(),
                     world.name.c_str(), start.name.c_str(), summary.duration_s, summary.wall_s, summary.backend.c_str());
         std::printf("  entropy %.6g -> %.6g nats, explored %.1f m3, travelled %.1f m\n", summary.entropy_start_nats,
