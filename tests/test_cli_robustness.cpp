@@ -142,6 +142,16 @@ TEST(CliRobustness, ExploreReportsEveryFailedWriteOfItsRunFiles) {
   }
 }
 
+TEST(CliRobustness, ExploreRefusesAStartInsideASolid) {
+  // box-room's pillar: the run used to start inside it and hover.
+  std::string out;
+  const std::string out_dir = dir() + "/pillar";
+  EXPECT_EQ(gmmx_cli("explore --world box-room --start-pose 6,4,1.5,0 --duration 1 --no-plots --out " + out_dir, &out), 1)
+      << out;
+  EXPECT_THAT(out, HasSubstr("inside a solid or outside the world"));
+  EXPECT_FALSE(std::filesystem::exists(out_dir + "/trajectory.csv"));
+}
+
 TEST(CliRobustness, AnUnknownCommandIsAnErrorEvenWithHelp) {
   std::string out;
   EXPECT_NE(gmmx_cli("receive --help", &out), 0) << out;

@@ -146,6 +146,41 @@ TEST(Explore, RejectsBadConfigurationAndStarts) {
   EXPECT_THROW(explore::parse_mode("voxblox"), std::invalid_argument);
 }
 
+TEST(Explore, RefusesAStartInsideASolidOrOutsideTheWorld) {
+  rt::Runtime runtime(test::cpu_options(1));
+  explore::ExplorerConfig config;
+  config.reachable_coverage = false;
+  auto refusal = [&](const sim::World& world, const Eigen::Vector3d& p) -> std::string {
+    try {
+      explore::Explorer(runtime, world, sim::StartPose{"probe", p, 0.0}, config);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  // box-room: the centre of its 1 m pillar is 0.5 m from the nearest wall, as far as the planner
+  // needs, so only the ray test tells it from free space (the run used to start there and hover).
+  const sim::World room = sim::load_world("box-room", 1);
+  const std::string pillar = refusal(room, {6.0, 4.0, 1.5});
+  EXPECT_NE(pillar.find("'probe' at (6, 4, 1.5) is inside a solid or outside the world"), std::string::npos) << pillar;
+  EXPECT_EQ(refusal(room, {6.0, 2.5, 1.5}), "");  // beside the pillar, 1 m from it
+  for (const auto& start : room.starts) EXPECT_EQ(refusal(room, start.position_m), "") << start.name;
+  const sim::World cave = sim::load_world("cave", 1);
+  for (const auto& start : cave.starts) EXPECT_EQ(refusal(cave, start.position_m), "") << start.name;
+
+  // Two closed 4 m rooms 2 m apart in one box of bounds: a point between them is inside the bounds
+  // and 1 m from both walls, but outside the world's free space.
+  sim::World two;
+  two.name = "two-rooms";
+  two.mesh = sim::box_mesh(Eigen::Vector3f(0, 0, 0), Eigen::Vector3f(4, 4, 4));
+  two.mesh.append(sim::box_mesh(Eigen::Vector3f(6, 0, 0), Eigen::Vector3f(10, 4, 4)));
+  two.bounds = Box{Eigen::Vector3f(0, 0, 0), Eigen::Vector3f(10, 4, 4)};
+  const std::string between = refusal(two, {5.0, 2.0, 2.0});
+  EXPECT_NE(between.find("25 of 25 rays from it cross the mesh an even number of times"), std::string::npos) << between;
+  EXPECT_EQ(refusal(two, {2.0, 2.0, 2.0}), "");
+  EXPECT_EQ(refusal(two, {8.5, 1.5, 2.5}), "");
+}
+
 TEST(Explore, RealTimeModeRunsMappingAndPlanningConcurrently) {
   const sim::World world = sim::load_world("cave", 1);
   rt::Runtime runtime(test::cpu_options(2));

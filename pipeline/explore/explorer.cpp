@@ -14,6 +14,7 @@
 
 #include <tbb/task_group.h>
 
+#include "pipeline/io/input_limits.h"
 #include "pipeline/sim/reachable.h"
 
 #include "runtime/timer.h"
@@ -89,6 +90,36 @@ constexpr float kClearanceQueryRadiusM = 10.0f;
 /// The vehicle counts as at rest (for the stuck test) below this speed.
 constexpr double kRestSpeedMps = 0.05;
 
+/// Rays cast from a start pose to tell the world's free space from solids and the outside (odd, so
+/// a majority always exists).
+constexpr int kStartRays = 25;
+
+/// How many of kStartRays directions (a Fibonacci sphere) cross the mesh an odd number of times
+/// from p. A world's mesh encloses its free space (every built-in world is closed), so from a free
+/// point a ray leaves through an odd number of surfaces, and from inside a solid (box-room's pillar)
+/// or outside the world through an even number (0: it escapes). A majority over many rays is robust
+/// to a ray grazing an edge, coincident faces and the few gaps of an unsealed mesh (subt).
+int odd_crossing_rays(const sim::RayCaster& caster, const Eigen::Vector3f& p) {
+  constexpr float kStepM = 1e-3f;  // past a hit before the next query: thinner walls count once
+  constexpr int kMaxCrossings = 10000;
+  const double golden_angle = M_PI * (3.0 - std::sqrt(5.0));
+  int odd = 0;
+  for (int i = 0; i < kStartRays; ++i) {
+    const double z = 1.0 - (2.0 * i + 1.0) / kStartRays;
+    const double r = std::sqrt(1.0 - z * z);
+    const Eigen::Vector3f dir =
+        Eigen::Vector3d(r * std::cos(golden_angle * i), r * std::sin(golden_angle * i), z).cast<float>();
+    int crossings = 0;
+    for (float t = 0.0f; crossings < kMaxCrossings; ++crossings) {
+      const float hit = caster.intersect(p, dir, t);
+      if (hit == sim::RayCaster::kNoHit) break;
+      t = hit + std::max(kStepM, 1e-6f * hit);
+    }
+    odd += crossings % 2;
+  }
+  return odd;
+}
+
 Pose pose_of(const planner::State& st) {
   Pose T = Pose::Identity();
   T.translate(st.position);
@@ -129,6 +160,13 @@ struct Explorer::State {
         robot(rt, cfg.onboard, start.position_m) {
     if (!cfg.bounds->contains(start.position_m.cast<float>()))
       throw std::invalid_argument("start pose '" + start.name + "' lies outside the exploration bounds");
+    if (const int odd = odd_crossing_rays(caster, start.position_m.cast<float>()); 2 * odd < kStartRays)
+      throw std::invalid_argument("start pose '" + start.name + "' at (" + io::short_number(start.position_m.x()) + ", " +
+                                  io::short_number(start.position_m.y()) + ", " + io::short_number(start.position_m.z()) +
+                                  ") is inside a solid or outside the world: " + std::to_string(kStartRays - odd) +
+                                  " of " + std::to_string(kStartRays) +
+                                  " rays from it cross the mesh an even number of times (from the free space the "
+                                  "world's mesh encloses, an odd number)");
     const float clearance = caster.closest_distance(start.position_m.cast<float>(), kClearanceQueryRadiusM);
     if (static_cast<double>(clearance) < cfg.onboard.planner.collision_radius_m)
       throw std::invalid_argument("start pose '" + start.name + "' has only " + std::to_string(clearance) +

@@ -101,8 +101,9 @@ struct ExplorerObserver {
 
 class Explorer {
  public:
-  /// Throws std::invalid_argument on an invalid config or a start pose that is out of bounds or
-  /// in collision.
+  /// Throws std::invalid_argument on an invalid config or a start pose that is out of bounds, in
+  /// collision, or inside a solid or outside the world (most rays from it cross the mesh an even
+  /// number of times: the world's mesh must enclose its free space, as every built-in world's does).
   Explorer(rt::Runtime& runtime, const sim::World& world, const sim::StartPose& start, ExplorerConfig config);
   ~Explorer();
   Explorer(const Explorer&) = delete;
