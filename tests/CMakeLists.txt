@@ -37,3 +37,17 @@ foreach(src IN LISTS GMMX_TEST_SOURCES)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
                        ENVIRONMENT "GMMX_CACHE_DIR=${CMAKE_BINARY_DIR}/cache")
 endforeach()
+
+# tests/fault/: a library preloaded ahead of the OpenCL ICD loader that makes chosen OpenCL calls
+# fail (test_fault_injection). Not sanitized: it is loaded into the CLI before anything else.
+if(GMMX_WITH_OPENCL)
+  add_library(gmmx_cl_fault SHARED fault/cl_fault.cpp)
+  target_include_directories(gmmx_cl_fault PRIVATE ${OpenCL_INCLUDE_DIRS})
+  target_compile_definitions(gmmx_cl_fault PRIVATE CL_TARGET_OPENCL_VERSION=120)
+  target_compile_options(gmmx_cl_fault PRIVATE -Wall -Wextra -Wpedantic -Werror)
+  target_link_libraries(gmmx_cl_fault PRIVATE ${CMAKE_DL_LIBS})
+  add_dependencies(test_fault_injection gmmx_cl_fault)
+  target_compile_definitions(test_fault_injection PRIVATE GMMX_CL_FAULT_LIBRARY="$<TARGET_FILE:gmmx_cl_fault>")
+else()
+  target_compile_definitions(test_fault_injection PRIVATE GMMX_CL_FAULT_LIBRARY="")
+endif()
