@@ -128,6 +128,30 @@ TEST(CliRobustness, EveryWriterReportsAFullDisk) {
   }
 }
 
+TEST(CliRobustness, ExploreReportsEveryFailedWriteOfItsRunFiles) {
+  // The CSVs, the ledger and the profile were written unchecked: a full disk gave a run that
+  // printed its outputs and exited 0.
+  for (const std::string name : {"trajectory.csv", "metrics.csv", "plans.csv", "ledger.csv", "profile.txt", "summary.json"}) {
+    const std::string out_dir = test::temp_dir("cli_explore_full");
+    std::filesystem::create_symlink("/dev/full", std::filesystem::path(out_dir) / name);
+    std::string out;
+    EXPECT_EQ(gmmx_cli("explore --world box-room --duration 1 --no-plots --cloud-points 0 --out " + out_dir, &out), 1)
+        << name << ": " << out;
+    EXPECT_THAT(out, HasSubstr("cannot write " + out_dir + "/" + name + ": No space left on device")) << out;
+    EXPECT_THAT(out, Not(HasSubstr("outputs in"))) << out;
+  }
+}
+
+TEST(CliRobustness, ExploreRefusesAStartInsideASolid) {
+  // box-room's pillar: the run used to start inside it and hover.
+  std::string out;
+  const std::string out_dir = dir() + "/pillar";
+  EXPECT_EQ(gmmx_cli("explore --world box-room --start-pose 6,4,1.5,0 --duration 1 --no-plots --out " + out_dir, &out), 1)
+      << out;
+  EXPECT_THAT(out, HasSubstr("inside a solid or outside the world"));
+  EXPECT_FALSE(std::filesystem::exists(out_dir + "/trajectory.csv"));
+}
+
 TEST(CliRobustness, AnUnknownCommandIsAnErrorEvenWithHelp) {
   std::string out;
   EXPECT_NE(gmmx_cli("receive --help", &out), 0) << out;
