@@ -91,17 +91,22 @@ target_compile_definitions(gmmx_build_info_values PRIVATE GMMX_BUILD_TYPE="${CMA
 
 # pipeline/: the system. It sees runtime/ only.
 file(GLOB_RECURSE GMMX_PIPELINE_SOURCES CONFIGURE_DEPENDS pipeline/*.cpp)
+list(FILTER GMMX_PIPELINE_SOURCES EXCLUDE REGEX "/pipeline/ros/")  # optional: cmake/GmmxRos.cmake
 add_library(gmmx_pipeline STATIC ${GMMX_PIPELINE_SOURCES})
 target_link_libraries(gmmx_pipeline PUBLIC gmmx_runtime Eigen3::Eigen TBB::tbb nlohmann_json::nlohmann_json
                                     PRIVATE embree nanoflann::nanoflann ${OCTOMAP_LIBRARIES} ZLIB::ZLIB BZip2::BZip2)
 target_include_directories(gmmx_pipeline PRIVATE ${OCTOMAP_INCLUDE_DIRS})
 target_compile_definitions(gmmx_pipeline PRIVATE GMMX_VERSION_STRING="${PROJECT_VERSION}")
 gmmx_set_target_properties(gmmx_pipeline)
+include(GmmxRos)
 
 # tools/: the gmmx command line.
 file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)
 add_executable(gmmx ${GMMX_CLI_SOURCES})
 target_link_libraries(gmmx PRIVATE gmmx_pipeline gmmx_build_info_values CLI11::CLI11 nlohmann_json::nlohmann_json)
+if(GMMX_HAVE_ROSBAG)
+  target_link_libraries(gmmx PRIVATE gmmx_ros_bag)
+endif()
 gmmx_set_target_properties(gmmx)
 
 if(GMMX_BUILD_TESTS)

@@ -13,8 +13,9 @@ else()
 endif()
 
 # Shared test helpers (backend parameterisation, data paths).
-add_library(gmmx_test_support STATIC support/test_support.cpp)
-target_link_libraries(gmmx_test_support PUBLIC gmmx_pipeline GTest::gtest)
+add_library(gmmx_test_support STATIC support/test_support.cpp support/map_reference.cpp)
+target_link_libraries(gmmx_test_support PUBLIC gmmx_pipeline GTest::gtest ${OCTOMAP_LIBRARIES})
+target_include_directories(gmmx_test_support PRIVATE ${OCTOMAP_INCLUDE_DIRS})
 target_include_directories(gmmx_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(gmmx_test_support PUBLIC
   GMMX_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -38,3 +39,31 @@ foreach(src IN LISTS GMMX_TEST_SOURCES)
                        ENVIRONMENT "GMMX_CACHE_DIR=${CMAKE_BINARY_DIR}/cache")
 endforeach()
 add_subdirectory(install)
+
+# ROS bag tests (cmake/GmmxRos.cmake): the bag writer sees ROS and builds as C++17; without ROS the
+# suites report their tests as skipped.
+if(GMMX_HAVE_ROSBAG)
+  add_library(gmmx_test_bag_writer STATIC support/bag_writer.cpp)
+  set_target_properties(gmmx_test_bag_writer PROPERTIES CXX_STANDARD 17)
+  target_include_directories(gmmx_test_bag_writer PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(gmmx_test_bag_writer SYSTEM PRIVATE ${GMMX_ROS_INCLUDE_DIRS})
+  target_link_libraries(gmmx_test_bag_writer PUBLIC gmmx_ros_bag_reader PRIVATE ${GMMX_ROSBAG_LIBRARIES})
+  gmmx_set_target_properties(gmmx_test_bag_writer)
+  add_library(gmmx_test_drive_bag STATIC support/drive_bag.cpp)
+  target_link_libraries(gmmx_test_drive_bag PUBLIC gmmx_test_bag_writer gmmx_test_support)
+  gmmx_set_target_properties(gmmx_test_drive_bag)
+  foreach(t test_map_bag test_pointcloud2)
+    target_link_libraries(${t} PRIVATE gmmx_ros_bag gmmx_test_drive_bag)
+  endforeach()
+endif()
+if(GMMX_HAVE_ROSCPP)
+  add_executable(gmmx_node_probe support/node_probe.cpp)
+  set_target_properties(gmmx_node_probe PROPERTIES CXX_STANDARD 17)
+  target_include_directories(gmmx_node_probe SYSTEM PRIVATE ${GMMX_ROS_INCLUDE_DIRS})
+  target_link_libraries(gmmx_node_probe PRIVATE ${GMMX_ROSCPP_LIBRARIES})
+  gmmx_set_target_properties(gmmx_node_probe)
+  target_link_libraries(test_gmmx_node PRIVATE gmmx_ros_bag gmmx_test_drive_bag)
+  target_compile_definitions(test_gmmx_node PRIVATE GMMX_NODE="$<TARGET_FILE:gmmx_node>"
+                             GMMX_NODE_PROBE="$<TARGET_FILE:gmmx_node_probe>")
+  add_dependencies(test_gmmx_node gmmx_node gmmx_node_probe)
+endif()
