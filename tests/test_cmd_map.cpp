@@ -31,15 +31,8 @@ using test::CaveDrive;
 const CaveDrive& drive() { return test::cave_drive(); }
 const sim::World& cave() { return test::cave_world(); }
 
-int gmmx_map(const std::string& args, std::string* log = nullptr) {
-  return test::run_command(std::string(GMMX_CLI) + " --backend cpu --threads 2 map " + args + " 2>&1", log);
-}
-
-nlohmann::json read_json(const std::string& path) {
-  std::ifstream f(path);
-  EXPECT_TRUE(f.good()) << path;
-  return nlohmann::json::parse(f);
-}
+using test::gmmx_map;
+using test::read_json;
 
 std::string kitti_args(const CaveDrive& d) { return "--scans " + d.scans + " --poses " + d.kitti + " --times " + d.times; }
 

@@ -234,15 +234,8 @@ TEST(BagSource, BadBagsGiveErrorsNamingTopicTypeAndTime) {
   EXPECT_THROW(ros::pose_from_xyz_wxyz({0, 0, 0, 1, 0, 0}, "--extrinsic"), std::invalid_argument);
 }
 
-int gmmx_map(const std::string& args, std::string* log = nullptr) {
-  return test::run_command(std::string(GMMX_CLI) + " --backend cpu --threads 2 map " + args + " 2>&1", log);
-}
-
-nlohmann::json read_json(const std::string& path) {
-  std::ifstream f(path);
-  EXPECT_TRUE(f.good()) << path;
-  return nlohmann::json::parse(f);
-}
+using test::gmmx_map;
+using test::read_json;
 
 TEST(CmdMapBag, BagWithOdometryOrTfGivesTheKeyframesOfTheFolder) {
   const std::string dir = test::temp_dir("cmd_map_bag");

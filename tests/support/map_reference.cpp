@@ -78,6 +78,16 @@ const CaveDrive& cave_drive() {
 }
 
 
+int gmmx_map(const std::string& args, std::string* log) {
+  return run_command(std::string(GMMX_CLI) + " --backend cpu --threads 2 map " + args + " 2>&1", log);
+}
+
+nlohmann::json read_json(const std::string& path) {
+  std::ifstream f(path);
+  EXPECT_TRUE(f.good()) << path;
+  return nlohmann::json::parse(f);
+}
+
 std::vector<Keyframe> onboard_keyframes(const std::vector<Frame>& frames, const onboard::OnboardConfig& config, int threads) {
   if (frames.empty()) return {};
   rt::Runtime runtime(cpu_options(threads));

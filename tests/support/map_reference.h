@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "pipeline/keyframe.h"
 #include "pipeline/onboard/onboard.h"
 #include "pipeline/sim/world.h"
@@ -27,6 +29,11 @@ struct CaveDrive {
   std::vector<Frame> frames;
 };
 const CaveDrive& cave_drive();
+
+/// Runs `gmmx --backend cpu --threads 2 map ARGS` (stderr into the log); returns its exit status.
+int gmmx_map(const std::string& args, std::string* log = nullptr);
+/// A JSON file (summary.json); a failure names the path.
+nlohmann::json read_json(const std::string& path);
 
 /// The keyframes an onboard module (planner off) makes of the frames, in order.
 std::vector<Keyframe> onboard_keyframes(const std::vector<Frame>& frames, const onboard::OnboardConfig& config, int threads);

@@ -9,6 +9,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "pipeline/types.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::cli {
@@ -53,6 +54,10 @@ std::vector<double> parse_numbers(const std::string& text, std::size_t count, co
 /// Throws std::invalid_argument naming `option` unless every value is a coordinate within the input
 /// limit max_coordinate_m (pipeline/io/input_limits.h: farther out float32 ray tracing breaks).
 void check_coordinates(const std::vector<double>& values, const std::string& option);
+
+/// Parses "xmin,ymin,zmin,xmax,ymax,zmax" for --box: six coordinates within the input limit, every
+/// max above its min; throws std::invalid_argument naming --box.
+Box parse_box(const std::string& text);
 
 /// Prints the runtime's per-stage profile table to stdout when --profile is given.
 void print_profile(const Globals& globals, const rt::Runtime& runtime);

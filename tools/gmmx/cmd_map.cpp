@@ -83,16 +83,6 @@ std::unique_ptr<sim::Source> open_source(const MapArgs& a) {
 #endif
 }
 
-Box parse_box(const std::string& text) {
-  const std::vector<double> v = parse_numbers(text, 6, "--box");
-  check_coordinates(v, "--box");
-  Box b;
-  b.min = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
-  b.max = Eigen::Vector3d(v[3], v[4], v[5]).cast<float>();
-  if (b.empty()) throw std::invalid_argument("--box: every max must exceed its min");
-  return b;
-}
-
 /// The .bt reconstruction of the map over box; returns its description for summary.json.
 nlohmann::json write_reconstruction(rt::Runtime& runtime, const GmmMap& map, const Box& box, const MapArgs& a,
                                     const SensorModel& sensor, const std::string& path, bool quiet) {

@@ -24,16 +24,6 @@
 namespace gmmx::cli {
 namespace {
 
-Box parse_box(const std::string& text) {
-  const std::vector<double> v = parse_numbers(text, 6, "--box");
-  check_coordinates(v, "--box");
-  Box b;
-  b.min = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
-  b.max = Eigen::Vector3d(v[3], v[4], v[5]).cast<float>();
-  if (b.empty()) throw std::invalid_argument("--box: every max must exceed its min");
-  return b;
-}
-
 std::vector<Keyframe> load_keyframes(const std::string& path) {
   const std::string ext = std::filesystem::path(path).extension().string();
   if (ext == ".json") return {mapping::read_keyframe_json(path)};

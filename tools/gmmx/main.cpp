@@ -85,6 +85,16 @@ void check_coordinates(const std::vector<double>& values, const std::string& opt
                                   " m (the input limit max_coordinate_m)");
 }
 
+Box parse_box(const std::string& text) {
+  const std::vector<double> v = parse_numbers(text, 6, "--box");
+  check_coordinates(v, "--box");
+  Box b;
+  b.min = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
+  b.max = Eigen::Vector3d(v[3], v[4], v[5]).cast<float>();
+  if (b.empty()) throw std::invalid_argument("--box: every max must exceed its min");
+  return b;
+}
+
 void print_profile(const Globals& globals, const rt::Runtime& runtime) {
   if (!globals.profile) return;
   std::printf("\nprofile (%s)\n%s", runtime.describe().c_str(),
