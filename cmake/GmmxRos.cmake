@@ -6,6 +6,11 @@
 
 set(GMMX_HAVE_ROSBAG OFF)
 set(GMMX_HAVE_ROSCPP OFF)
+option(GMMX_WITH_ROS "Build the ROS 1 bag reader and gmmx_node when Debian's ROS packages are present" ON)
+if(NOT GMMX_WITH_ROS)
+  message(STATUS "gmmx: ROS bag support and gmmx_node skipped (GMMX_WITH_ROS=OFF)")
+  return()
+endif()
 
 # Debian installs ROS 2's pluginlib (which rosbag/bag.h includes) and its dependencies under nested
 # include directories.
