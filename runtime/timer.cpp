@@ -13,6 +13,12 @@ void Profiler::record(std::string_view stage, double seconds) {
   it->second.push_back(seconds);
 }
 
+double nearest_rank(const std::vector<double>& sorted, double p) {
+  if (sorted.empty()) return 0.0;
+  const auto rank = static_cast<std::size_t>(std::ceil(p * static_cast<double>(sorted.size())));
+  return sorted[std::clamp<std::size_t>(rank, 1, sorted.size()) - 1];
+}
+
 std::vector<Profiler::Stat> Profiler::stats() const {
   std::lock_guard lock(mutex_);
   std::vector<Stat> out;
@@ -25,12 +31,8 @@ std::vector<Profiler::Stat> Profiler::stats() const {
     std::sort(sorted.begin(), sorted.end());
     for (double v : sorted) s.total_s += v;
     s.mean_s = s.calls ? s.total_s / static_cast<double>(s.calls) : 0.0;
-    if (!sorted.empty()) {
-      // Nearest-rank 95th percentile.
-      const auto rank = static_cast<std::size_t>(std::ceil(0.95 * static_cast<double>(sorted.size())));
-      s.p95_s = sorted[std::clamp<std::size_t>(rank, 1, sorted.size()) - 1];
-      s.max_s = sorted.back();
-    }
+    s.p95_s = nearest_rank(sorted, 0.95);
+    if (!sorted.empty()) s.max_s = sorted.back();
     out.push_back(std::move(s));
   }
   return out;

@@ -11,6 +11,9 @@
 
 namespace gmmx::rt {
 
+/// Nearest-rank percentile (p in [0, 1]) of ascending values; 0 for none.
+double nearest_rank(const std::vector<double>& sorted, double p);
+
 /// Thread-safe collection of wall-clock samples per named stage.
 class Profiler {
  public:

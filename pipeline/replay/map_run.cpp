@@ -34,20 +34,13 @@ onboard::OnboardConfig onboard_config(const MapRunConfig& c) {
   return o;
 }
 
-/// Nearest-rank percentile of sorted values.
-double percentile(const std::vector<double>& sorted, double p) {
-  if (sorted.empty()) return 0.0;
-  const auto rank = static_cast<std::size_t>(std::ceil(p * static_cast<double>(sorted.size())));
-  return sorted[std::clamp<std::size_t>(rank, 1, sorted.size()) - 1];
-}
-
 StageTiming timing(std::string name, std::vector<double> samples) {
   StageTiming s;
   s.name = std::move(name);
   std::sort(samples.begin(), samples.end());
   s.scans = samples.size();
-  s.p50_s = percentile(samples, 0.50);
-  s.p95_s = percentile(samples, 0.95);
+  s.p50_s = rt::nearest_rank(samples, 0.50);
+  s.p95_s = rt::nearest_rank(samples, 0.95);
   s.max_s = samples.empty() ? 0.0 : samples.back();
   for (double v : samples) s.total_s += v;
   return s;
