@@ -100,6 +100,60 @@ TEST(DistanceTransform, AnisotropicMatchesBruteForce) {
   EXPECT_THROW(squared_distance_transform(one.data(), {2, 2, 2}, out.data(), budget, 0.5f), std::invalid_argument);
 }
 
+TEST(DistanceTransform, TruncatedIsExactUpToItsRangeAndABoundBeyond) {
+  // Against the full transform (itself equal to brute force above): equal where the distance is
+  // within R cells, above R^2 (and a lower bound) where it is not.
+  Rng r(4);
+  const Eigen::Vector3i shapes[] = {{23, 19, 11}, {1, 9, 8}, {17, 1, 5}, {40, 30, 20}};
+  for (int threads : {1, 2}) {
+    const rt::ThreadBudget budget(threads);
+    for (const auto& dims : shapes)
+      for (double density : {0.0, 0.003, 0.05, 1.0})
+        for (const float s : {1.0f, 2.0f, 3.5f}) {
+          const auto sites = random_sites(dims, density, r);
+          std::vector<float> got(sites.size()), full(sites.size());
+          squared_distance_transform(sites.data(), dims, full.data(), budget, s);
+          for (int R : {0, 1, 3, 6, 50}) {
+            truncated_squared_distance_transform(sites.data(), dims, got.data(), budget, s, R);
+            const float r2 = static_cast<float>(R) * static_cast<float>(R);
+            for (std::size_t i = 0; i < got.size(); ++i) {
+              if (full[i] <= r2) {
+                ASSERT_EQ(got[i], full[i]) << "cell " << i << " dims " << dims.transpose() << " s " << s << " R " << R;
+              } else {
+                ASSERT_GT(got[i], r2) << "cell " << i << " R " << R;
+                ASSERT_GE(got[i], full[i]) << "cell " << i << " R " << R;
+              }
+            }
+          }
+        }
+  }
+  std::vector<std::uint8_t> one(8, 1);
+  std::vector<float> out(8);
+  EXPECT_THROW(truncated_squared_distance_transform(one.data(), {2, 2, 2}, out.data(), rt::ThreadBudget(1), 1.0f, -1),
+               std::invalid_argument);
+}
+
+TEST(DistanceTransform, ObstacleFieldWithARangeAgreesWithTheExactField) {
+  TestGrid m({30, 24, 14}, {0.0f, 0.0f, 0.0f}, 0.2f);
+  Rng r(5);
+  for (std::size_t i = 0; i < m.observed.size(); ++i) {
+    const double u = r();
+    m.set(i, u < 0.03 ? CellClass::Unknown : u < 0.06 ? CellClass::Occupied : CellClass::Free);
+  }
+  const DistanceField exact = obstacle_distance(m.view(), rt::ThreadBudget(2), 2.0f);
+  DistanceField near;
+  std::vector<std::uint8_t> scratch;
+  obstacle_distance(m.view(), rt::ThreadBudget(2), near, scratch, 2.0f, 0.85f);
+  EXPECT_FLOAT_EQ(near.exact_up_to_m, 1.0f);  // 0.85 m rounds up to 5 cells of 0.2 m
+  EXPECT_TRUE(std::isinf(exact.exact_up_to_m));
+  for (std::size_t i = 0; i < exact.distance_m.size(); ++i) {
+    if (exact.distance_m[i] <= near.exact_up_to_m)
+      ASSERT_EQ(near.distance_m[i], exact.distance_m[i]) << i;
+    else
+      ASSERT_GT(near.distance_m[i], near.exact_up_to_m) << i;
+  }
+}
+
 TEST(DistanceTransform, MatchesScipyDistanceTransformEdt) {
   // scipy.ndimage.distance_transform_edt gives the distance to the nearest zero: pass it the
   // complement of the sites, in (z, y, x) C order, which is gmmx's linear order.

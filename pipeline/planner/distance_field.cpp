@@ -87,38 +87,57 @@ struct Envelope {
 
 }  // namespace
 
-void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out,
-                                const rt::ThreadBudget& budget, float z_scale) {
+namespace {
+
+void check_transform_args(const std::uint8_t* sites, const Eigen::Vector3i& dims, const float* out, float z_scale) {
   check_dims(dims);
   if (!sites || !out) throw std::invalid_argument("distance transform: null array");
   if (!std::isfinite(z_scale) || z_scale < 1.0f) throw std::invalid_argument("distance transform: z_scale must be >= 1");
+}
+
+/// Pass 1 (z): 1D distance to the nearest site along z by a forward and a backward sweep, SIMD
+/// across each xy plane (contiguous), threaded over xy chunks. Runs inside the caller's budget.
+void z_pass(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out) {
+  const int nz = dims.z();
+  const std::size_t plane = static_cast<std::size_t>(dims.x()) * static_cast<std::size_t>(dims.y());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, plane, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
+    const std::size_t b = r.begin(), e = r.end();
+    {
+      float* o = out;
+      const std::uint8_t* s = sites;
+#pragma GCC ivdep
+      for (std::size_t i = b; i < e; ++i) o[i] = s[i] ? 0.0f : kInfiniteDistance;
+    }
+    for (int z = 1; z < nz; ++z) {
+      float* o = out + static_cast<std::size_t>(z) * plane;
+      const float* prev = o - plane;
+      const std::uint8_t* s = sites + static_cast<std::size_t>(z) * plane;
+#pragma GCC ivdep
+      for (std::size_t i = b; i < e; ++i) o[i] = s[i] ? 0.0f : prev[i] + 1.0f;
+    }
+    for (int z = nz - 2; z >= 0; --z) {
+      float* o = out + static_cast<std::size_t>(z) * plane;
+      const float* next = o + plane;
+#pragma GCC ivdep
+      for (std::size_t i = b; i < e; ++i) o[i] = std::min(o[i], next[i] + 1.0f);
+    }
+  });
+}
+
+/// acc[i] = min(acc[i], in[i] + add) over n contiguous values (vectorised).
+inline void min_shifted(float* __restrict acc, const float* __restrict in, std::size_t n, float add) {
+  for (std::size_t i = 0; i < n; ++i) acc[i] = std::min(acc[i], in[i] + add);
+}
+
+}  // namespace
+
+void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out,
+                                const rt::ThreadBudget& budget, float z_scale) {
+  check_transform_args(sites, dims, out, z_scale);
   const int nx = dims.x(), ny = dims.y(), nz = dims.z();
   const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
   budget.run([&] {
-    // Pass 1 (z): 1D distance to the nearest site along z by a forward and a backward sweep, SIMD
-    // across each xy plane (contiguous), threaded over xy chunks.
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, plane, 2048), [&](const tbb::blocked_range<std::size_t>& r) {
-      const std::size_t b = r.begin(), e = r.end();
-      {
-        float* o = out;
-        const std::uint8_t* s = sites;
-#pragma GCC ivdep
-        for (std::size_t i = b; i < e; ++i) o[i] = s[i] ? 0.0f : kInfiniteDistance;
-      }
-      for (int z = 1; z < nz; ++z) {
-        float* o = out + static_cast<std::size_t>(z) * plane;
-        const float* prev = o - plane;
-        const std::uint8_t* s = sites + static_cast<std::size_t>(z) * plane;
-#pragma GCC ivdep
-        for (std::size_t i = b; i < e; ++i) o[i] = s[i] ? 0.0f : prev[i] + 1.0f;
-      }
-      for (int z = nz - 2; z >= 0; --z) {
-        float* o = out + static_cast<std::size_t>(z) * plane;
-        const float* next = o + plane;
-#pragma GCC ivdep
-        for (std::size_t i = b; i < e; ++i) o[i] = std::min(o[i], next[i] + 1.0f);
-      }
-    });
+    z_pass(sites, dims, out);
     // Pass 2 (x): lower envelope along contiguous x lines, of the squared (scaled) z distances.
     const std::size_t lines_x = static_cast<std::size_t>(ny) * static_cast<std::size_t>(nz);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, lines_x, 64), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -151,6 +170,55 @@ void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i
   });
 }
 
+void truncated_squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out,
+                                          const rt::ThreadBudget& budget, float z_scale, int max_cells) {
+  check_transform_args(sites, dims, out, z_scale);
+  if (max_cells < 0) throw std::invalid_argument("distance transform: max_cells must be >= 0");
+  const int nx = dims.x(), ny = dims.y(), nz = dims.z();
+  const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
+  budget.run([&] {
+    z_pass(sites, dims, out);
+    // Pass 2 (x): d2(x) = min over |k| <= R of f(x + k) + k^2, f the squared scaled z distance. Any
+    // minimiser of a value <= R^2 has k^2 <= R^2, so those values are exact; the others stay above R^2.
+    const std::size_t lines_x = static_cast<std::size_t>(ny) * static_cast<std::size_t>(nz);
+    const int rx = std::min(max_cells, nx - 1);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, lines_x, 64), [&](const tbb::blocked_range<std::size_t>& r) {
+      std::vector<float> f(static_cast<std::size_t>(nx));
+      for (std::size_t line = r.begin(); line != r.end(); ++line) {
+        float* row = out + line * static_cast<std::size_t>(nx);
+#pragma GCC ivdep
+        for (int x = 0; x < nx; ++x) {
+          const float dz = z_scale * row[x];
+          f[static_cast<std::size_t>(x)] = dz * dz;
+          row[x] = dz * dz;
+        }
+        for (int k = 1; k <= rx; ++k) {
+          const float kk = static_cast<float>(k) * static_cast<float>(k);
+          const std::size_t n = static_cast<std::size_t>(nx - k);
+          min_shifted(row, f.data() + k, n, kk);  // site k cells to the right
+          min_shifted(row + k, f.data(), n, kk);  // site k cells to the left
+        }
+      }
+    });
+    // Pass 3 (y): the same along y, SIMD across x, per z slice (the same argument keeps values <= R^2 exact).
+    const int ry = std::min(max_cells, ny - 1);
+    tbb::parallel_for(tbb::blocked_range<int>(0, nz, 1), [&](const tbb::blocked_range<int>& r) {
+      std::vector<float> in(plane);
+      for (int z = r.begin(); z != r.end(); ++z) {
+        float* slice = out + static_cast<std::size_t>(z) * plane;
+        std::copy(slice, slice + plane, in.begin());
+        const std::size_t row = static_cast<std::size_t>(nx);
+        for (int k = 1; k <= ry; ++k) {
+          const float kk = static_cast<float>(k) * static_cast<float>(k);
+          const std::size_t n = static_cast<std::size_t>(ny - k) * row;
+          min_shifted(slice, in.data() + static_cast<std::size_t>(k) * row, n, kk);  // rows y + k
+          min_shifted(slice + static_cast<std::size_t>(k) * row, in.data(), n, kk);  // rows y - k
+        }
+      }
+    });
+  });
+}
+
 float DistanceField::at_world(const Eigen::Vector3f& p) const {
   if (!p.allFinite()) return kInfiniteDistance;
   const Eigen::Vector3i c = spec.cell_of(p);
@@ -161,11 +229,20 @@ float DistanceField::at_world(const Eigen::Vector3f& p) const {
 namespace {
 
 void euclidean_field(const GridSpec& spec, const std::uint8_t* sites, const rt::ThreadBudget& budget, DistanceField& field,
-                     float z_scale = 1.0f) {
+                     float z_scale = 1.0f, float exact_up_to_m = kInfiniteDistance) {
   field.spec = spec;
   field.z_scale = z_scale;
   field.distance_m.resize(spec.cell_count());
-  squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget, z_scale);
+  // A range of R cells needs offsets up to R along x and y; beyond the grid's own extent it is exact anyway.
+  const double range_cells = std::ceil(static_cast<double>(exact_up_to_m) / static_cast<double>(spec.resolution_m));
+  if (range_cells < static_cast<double>(std::max(spec.dims.x(), spec.dims.y()))) {
+    truncated_squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget, z_scale,
+                                         static_cast<int>(range_cells));
+    field.exact_up_to_m = static_cast<float>(range_cells) * spec.resolution_m;
+  } else {
+    squared_distance_transform(sites, spec.dims, field.distance_m.data(), budget, z_scale);
+    field.exact_up_to_m = kInfiniteDistance;
+  }
   const float res = spec.resolution_m;
   float* d = field.distance_m.data();
   const std::size_t n = field.distance_m.size();
@@ -186,8 +263,9 @@ DistanceField euclidean_field(const GridSpec& spec, const std::uint8_t* sites, c
 }  // namespace
 
 void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, DistanceField& out,
-                       std::vector<std::uint8_t>& sites, float z_scale) {
+                       std::vector<std::uint8_t>& sites, float z_scale, float exact_up_to_m) {
   check_grid(grid);
+  if (!(exact_up_to_m >= 0.0f)) throw std::invalid_argument("obstacle_distance: exact_up_to_m must be >= 0");
   const std::size_t n = grid.spec.cell_count();
   sites.resize(n);
   const float thr = grid.occupied_threshold_log_odds;
@@ -201,7 +279,7 @@ void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, Dis
         s[i] = static_cast<std::uint8_t>(obs[i] == 0 || !(lo[i] <= thr));  // unknown or occupied (NaN: occupied)
     });
   });
-  euclidean_field(grid.spec, sites.data(), budget, out, z_scale);
+  euclidean_field(grid.spec, sites.data(), budget, out, z_scale, exact_up_to_m);
 }
 
 DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, float z_scale) {
@@ -224,22 +302,24 @@ void frontier_mask(const GridView& grid, const Box& bounds, const rt::ThreadBudg
   mask.resize(spec.cell_count());
   const float thr = grid.occupied_threshold_log_odds;
   budget.run([&] {
+    const std::size_t sy = static_cast<std::size_t>(nx), sz = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
+    const std::uint8_t* obs = grid.observed;
     tbb::parallel_for(tbb::blocked_range<int>(0, nz, 1), [&](const tbb::blocked_range<int>& r) {
       for (int z = r.begin(); z != r.end(); ++z)
-        for (int y = 0; y < ny; ++y)
+        for (int y = 0; y < ny; ++y) {
+          const std::size_t row = spec.linear(0, y, z);
+          std::fill_n(mask.data() + row, nx, std::uint8_t{0});
           for (int x = 0; x < nx; ++x) {
-            const std::size_t i = spec.linear(x, y, z);
-            mask[i] = 0;
-            if (grid.observed[i] == 0 || !(grid.log_odds[i] <= thr)) continue;  // not known free (NaN: not free)
-            auto unknown = [&](int ax, int ay, int az) {
-              return spec.in_bounds(ax, ay, az) && grid.observed[spec.linear(ax, ay, az)] == 0;
-            };
-            if (!(unknown(x - 1, y, z) || unknown(x + 1, y, z) || unknown(x, y - 1, z) || unknown(x, y + 1, z) ||
-                  unknown(x, y, z - 1) || unknown(x, y, z + 1)))
-              continue;
-            if (!bounds.contains(spec.center_of(x, y, z))) continue;
+            const std::size_t i = row + static_cast<std::size_t>(x);
+            if (obs[i] == 0 || !(grid.log_odds[i] <= thr)) continue;  // not known free (NaN: not free)
+            // An unknown 6-neighbour inside the grid (strides instead of coordinates).
+            const bool unknown = (x > 0 && obs[i - 1] == 0) || (x + 1 < nx && obs[i + 1] == 0) ||
+                                 (y > 0 && obs[i - sy] == 0) || (y + 1 < ny && obs[i + sy] == 0) ||
+                                 (z > 0 && obs[i - sz] == 0) || (z + 1 < nz && obs[i + sz] == 0);
+            if (!unknown || !bounds.contains(spec.center_of(x, y, z))) continue;
             mask[i] = 1;
           }
+        }
     });
   });
 }

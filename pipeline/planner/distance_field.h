@@ -36,12 +36,23 @@ inline constexpr float kInfiniteDistance = std::numeric_limits<float>::infinity(
 void squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out_d2_cells,
                                 const rt::ThreadBudget& budget, float z_scale = 1.0f);
 
+/// The same, exact only up to max_cells: values <= max_cells^2 are the exact squared distance, larger
+/// ones are lower bounds of it (and > max_cells^2). The x and y passes take the minimum over offsets
+/// |k| <= max_cells (SIMD along contiguous cells, O(n max_cells)) instead of the lower envelope: for
+/// fields that are only compared with a short range, as the safety check is. Same results as
+/// squared_distance_transform wherever it is <= max_cells^2 (the same float sums). Throws
+/// std::invalid_argument as squared_distance_transform, or on max_cells < 0.
+void truncated_squared_distance_transform(const std::uint8_t* sites, const Eigen::Vector3i& dims, float* out_d2_cells,
+                                          const rt::ThreadBudget& budget, float z_scale, int max_cells);
+
 /// A distance field over a grid's cells.
 struct DistanceField {
   GridSpec spec;
   std::vector<float> distance_m;  ///< spec.cell_count() values, m
   /// Vertical offsets count z_scale times (1: Euclidean); see squared_distance_transform.
   float z_scale = 1.0f;
+  /// Distances up to this are exact; larger values are lower bounds of the distance (+inf: exact everywhere).
+  float exact_up_to_m = kInfiniteDistance;
 
   bool empty() const { return distance_m.empty(); }
   float at(std::size_t i) const { return distance_m[i]; }
@@ -53,8 +64,11 @@ struct DistanceField {
 /// z_scale > 1 the anisotropic distance sqrt(dx^2 + dy^2 + (z_scale dz)^2).
 DistanceField obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, float z_scale = 1.0f);
 /// The same into `out`, reusing its storage and `sites_scratch` (no page faults on repeated calls).
+/// A finite exact_up_to_m computes the field exact only up to that distance (rounded up to whole
+/// cells; see truncated_squared_distance_transform and DistanceField::exact_up_to_m), much faster.
 void obstacle_distance(const GridView& grid, const rt::ThreadBudget& budget, DistanceField& out,
-                       std::vector<std::uint8_t>& sites_scratch, float z_scale = 1.0f);
+                       std::vector<std::uint8_t>& sites_scratch, float z_scale = 1.0f,
+                       float exact_up_to_m = kInfiniteDistance);
 
 /// Frontier cells: known free, with at least one unknown 6-neighbour inside the grid, and the cell
 /// centre inside `bounds`. Neighbours outside the grid do not count as unknown (the local grid's edge

@@ -55,17 +55,21 @@ bool check_path(const DistanceField& obstacles, PositionFn&& position, double du
 
 }  // namespace
 
+double safety_margin_m(double resolution_m, double z_scale, double path_step_cells) {
+  // Distances are between cell centres: a point is within sqrt(3)/2 res of its cell's centre, and a
+  // point between two samples is within step/2 of one of them.
+  // In an anisotropic field (z offsets count s times) the cell offset and the half step grow to
+  // sqrt(1/4 + 1/4 + s^2/4) res and s step/2 (s >= 1); s = 1 gives the Euclidean margin.
+  const double s = z_scale;
+  return (std::sqrt(0.5 + 0.25 * s * s) + s * path_step_cells / 2.0) * resolution_m;
+}
+
 double safety_clearance(const DistanceField& obstacles, const Candidate& c, double collision_radius_m,
                         double path_step_cells, const Box* bounds) {
   if (obstacles.empty()) throw std::invalid_argument("safety_clearance: empty distance field");
   const double res = obstacles.spec.resolution_m;
   const double step_m = path_step_cells * res;
-  // Distances are between cell centres: a point is within sqrt(3)/2 res of its cell's centre, and a
-  // point between two samples is within step/2 of one of them.
-  // In an anisotropic field (z offsets count s times) the cell offset and the half step grow to
-  // sqrt(1/4 + 1/4 + s^2/4) res and s step/2 (s >= 1); s = 1 gives the Euclidean margin.
-  const double s = obstacles.z_scale;
-  const double margin = (std::sqrt(0.5 + 0.25 * s * s) + s * path_step_cells / 2.0) * res;
+  const double margin = safety_margin_m(res, obstacles.z_scale, path_step_cells);
   // Escape: a scan can reveal an obstacle inside the safety volume of the vehicle where it already
   // stands (the stopping path was checked on the older map). No path could then keep the full
   // radius and the vehicle would freeze for good; instead accept paths that never come closer than
@@ -171,7 +175,12 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   auto grid_work = [&] {
     {
       rt::ScopedTimer t(profiler, "planner.obstacle_edt");
-      obstacle_distance(grid, budget, obstacles_, obstacle_sites_, static_cast<float>(config_.vertical_scale()));
+      // The check compares distances with at most collision_radius_m + margin: the field needs to be
+      // exact only that far (a few cells), which a truncated transform gives much faster.
+      const double reach = config_.collision_radius_m +
+                           safety_margin_m(grid.spec.resolution_m, config_.vertical_scale(), config_.path_step_cells);
+      obstacle_distance(grid, budget, obstacles_, obstacle_sites_, static_cast<float>(config_.vertical_scale()),
+                        static_cast<float>(reach));
     }
     {
       rt::ScopedTimer t(profiler, "planner.frontiers");

@@ -94,7 +94,9 @@ struct CandidateScore {
   double information_nats = 0.0;   ///< I: CSQMI at the endpoint (0 if infeasible)
   double frontier_reward_m = 0.0;  ///< V = d(xi_0) - d(xi_tau) (0 if infeasible or no frontier)
   double objective = 0.0;          ///< I + alpha V (Eq. 9)
-  double min_clearance_m = 0.0;    ///< guaranteed clearance along both paths (safety_clearance), -1 if infeasible
+  /// Guaranteed clearance along both paths (safety_clearance), -1 if infeasible; the planner's safety
+  /// field is exact only up to the clearance it requires, so a larger value is a lower bound.
+  double min_clearance_m = 0.0;
 };
 
 struct PlanResult {
@@ -113,6 +115,9 @@ struct PlanResult {
   double memory_frontier_distance_m = std::numeric_limits<double>::quiet_NaN();
   bool to_goal = false;                   ///< d(x) was the distance to the goal (set_goal), I was not scored
 };
+
+/// The margin safety_clearance adds to collision_radius_m for a field of this resolution and z_scale.
+double safety_margin_m(double resolution_m, double z_scale, double path_step_cells);
 
 /// Algorithm 1 line 5. The path (the primitive over [0, T]) and the stopping path (the primitive
 /// until the stopping primitive's start, then the stopping primitive) are sampled at most
