@@ -140,9 +140,9 @@ Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptio
 /// never leaves a half-applied batch behind.
 template <class MarkCl, class MarkCpu>
 RaytraceStats mark_and_apply(Runtime& runtime, const char* kernel, const RayGrid& grid, RayGridArrays arrays,
-                             const LogOddsParams& params, MarkCl&& mark_cl, MarkCpu&& mark_cpu) {
+                             const LogOddsParams& params, std::vector<std::uint32_t>& marks, MarkCl&& mark_cl,
+                             MarkCpu&& mark_cpu) {
   RaytraceStats stats;
-  std::vector<std::uint32_t> marks;
   runtime.dispatch(
       kernel,
       [&](ClContext& ctx) {
@@ -186,10 +186,17 @@ void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid,
 
 RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options) {
+  std::vector<std::uint32_t> marks;
+  return raytrace_insert(runtime, batch, grid, arrays, params, options, marks);
+}
+
+RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
+                              const LogOddsParams& params, const RaytraceOptions& options,
+                              std::vector<std::uint32_t>& marks_out) {
   validate_insert(grid, arrays, params);
   const Prepared p = prepare(batch, grid, options);
   RaytraceStats stats = mark_and_apply(
-      runtime, "raytrace", grid, arrays, params,
+      runtime, "raytrace", grid, arrays, params, marks_out,
       [&](ClContext& ctx, std::vector<std::uint32_t>& marks) {
         raytrace_cl(ctx, batch, p.group_begin, grid, p.boxes, options.max_range_m, marks);
       },
@@ -222,8 +229,9 @@ RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, 
   shape.origins_m = rays.origins_m;
   validate_raytrace(shape, grid, options);
   const std::vector<CellBox> boxes = clipped_boxes(grid, options);
+  std::vector<std::uint32_t> marks_scratch;
   RaytraceStats stats = mark_and_apply(
-      runtime, "raytrace_samples", grid, arrays, params,
+      runtime, "raytrace_samples", grid, arrays, params, marks_scratch,
       [&](ClContext& ctx, std::vector<std::uint32_t>& marks) {
         // Draw on the device into a host buffer, then pass 1 on the device as in raytrace_insert.
         std::vector<float> ends(3 * n);

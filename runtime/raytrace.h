@@ -149,6 +149,11 @@ void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid,
 /// Pass 1 + pass 2: traces the batch and applies the updates to the arrays.
 RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options = {});
+/// The same, leaving pass 1's mask in `marks` (marks_words(grid) words, as raytrace_mark gives it):
+/// for a caller that applies the same scan to a second grid on the same lattice.
+RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
+                              const LogOddsParams& params, const RaytraceOptions& options,
+                              std::vector<std::uint32_t>& marks);
 
 /// raytrace_insert for rays made of GMM samples. Throws std::invalid_argument on a malformed sample
 /// batch (validate_sample_batch), origin indices out of range or per-component spans of the wrong size.

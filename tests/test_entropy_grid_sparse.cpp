@@ -128,6 +128,68 @@ TEST(EntropyGridSparse, EqualsADenseGridCellForCellInTheCave) {
   EXPECT_EQ(d.mismatched, 0u);
 }
 
+TEST(EntropyGridSparse, ATraversalOfTheMovingLocalGridEqualsTracingTheScan) {
+  // The explorer's shortcut: the onboard local grid (20 x 20 x 12 m, recentred on each scan) traces
+  // a scan, the metrics grid applies that traversal (apply_traversal) instead of tracing it again.
+  // Against a metrics grid that traces the same scans itself: the same cells, log-odds and entropy
+  // but for rays grazing a cell face (the two grids' frames round differently).
+  rt::Runtime runtime = cpu_runtime();
+  for (const char* name : {"box-room", "cave"}) {
+    const sim::World w = sim::load_world(name);
+    EntropyGridConfig cfg;
+    cfg.bounds = w.bounds;
+    EntropyGrid shared(cfg), traced(cfg);
+    LocalGrid local(LocalGridConfig{}, cfg.sensor);
+    std::size_t applied = 0;
+    for (const Frame& f : scans(w, 8)) {
+      local.recenter(f.T_W_S);
+      const ScanRays rays = scan_rays(f, cfg.sensor.r_max());
+      local.insert(runtime, rays.batch());
+      const ScanTraversal tr = local.last_traversal();
+      EXPECT_EQ(tr.key0, local.origin_key());
+      ASSERT_TRUE(shared.apply_traversal(tr));
+      ++applied;
+      traced.insert_rays(runtime, rays.batch());
+      EXPECT_EQ(shared.entropy_nats(), shared.recompute_entropy_nats());
+    }
+    EXPECT_EQ(applied, 8u);
+    std::size_t mismatched = 0, known = 0;
+    traced.cells().for_each_block([&](const Eigen::Vector3i& bkey, const EntropyGrid::Cells::Block&) {
+      for (int i = 0; i < EntropyGrid::Cells::kBlockCells; ++i) {
+        const Eigen::Vector3i key = EntropyGrid::Cells::cell_key(bkey, i);
+        const auto a = traced.log_odds(key), b = shared.log_odds(key);
+        known += a.has_value() ? 1 : 0;
+        if (a.has_value() != b.has_value() || (a && *a != *b)) ++mismatched;
+      }
+    });
+    shared.cells().for_each_block([&](const Eigen::Vector3i& bkey, const EntropyGrid::Cells::Block&) {
+      for (int i = 0; i < EntropyGrid::Cells::kBlockCells; ++i) {
+        const Eigen::Vector3i key = EntropyGrid::Cells::cell_key(bkey, i);
+        if (shared.log_odds(key) && !traced.log_odds(key)) ++mismatched;
+      }
+    });
+    EXPECT_GT(known, 20000u) << name;
+    EXPECT_EQ(mismatched, 0u) << name << ": " << mismatched << " of " << known;
+    EXPECT_NEAR(shared.entropy_nats(), traced.entropy_nats(), 1e-3 * (traced.max_entropy_nats() - traced.entropy_nats()))
+        << name;
+  }
+  // Malformed traversals change nothing.
+  EntropyGridConfig cfg;
+  cfg.bounds = sim::load_world("box-room").bounds;
+  EntropyGrid g(cfg);
+  const std::vector<std::uint32_t> words(4, 0x55555555u);
+  EXPECT_FALSE(g.apply_traversal({Eigen::Vector3i::Zero(), {4, 4, 4}, 0.4f, words.data(), words.size()}));  // resolution
+  EXPECT_FALSE(g.apply_traversal({Eigen::Vector3i::Zero(), {4, 4, 5}, 0.2f, words.data(), words.size()}));  // word count
+  EXPECT_FALSE(g.apply_traversal({Eigen::Vector3i::Zero(), {4, 4, 4}, 0.2f, nullptr, 4}));
+  EXPECT_EQ(g.known_cells(), 0u);
+  // Marks outside the bounds are dropped.
+  const Eigen::Vector3i outside = g.origin_key() - Eigen::Vector3i(10, 10, 10);
+  EXPECT_TRUE(g.apply_traversal({outside, {4, 4, 4}, 0.2f, words.data(), words.size()}));
+  EXPECT_EQ(g.known_cells(), 0u);
+  EXPECT_TRUE(g.apply_traversal({g.origin_key(), {4, 4, 4}, 0.2f, words.data(), words.size()}));
+  EXPECT_EQ(g.known_cells(), 64u);
+}
+
 TEST(EntropyGridSparse, MineSizedBoundsCostOnlyTheObservedBlocks) {
   // 1 km x 1 km x 40 m at 0.2 m: 5e9 cells, beyond 2^32; unknown space is counted analytically.
   rt::Runtime runtime = cpu_runtime();

@@ -231,6 +231,29 @@ struct Explorer::State {
     entropy.set_region(std::make_shared<const CellSet>(std::move(r.cells)));
   }
 
+  /// The evaluation's metrics grid sees every raw scan. When the onboard module traced this one into
+  /// its local grid (same lattice) and the traced box holds all of its rays, the metrics grid applies
+  /// that traversal instead of tracing the scan a second time (EntropyGrid::apply_traversal);
+  /// otherwise (keyframes, a scan reaching past the local grid) it traces the rays itself.
+  void update_metrics_grid(const onboard::PreparedScan& scan) {
+    rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
+    const rt::RayBatch rays = scan.rays.batch();
+    const bool same_lattice = (cfg.onboard.grid.lattice_anchor_m.array() == 0.0f).all();  // the metrics grid's keys
+    if (const auto traversal = robot.last_raw_traversal(); same_lattice && traversal && traversal_holds(*traversal, rays)) {
+      if (entropy.apply_traversal(*traversal)) return;
+    }
+    entropy.insert_rays(runtime, rays);
+  }
+
+  static bool traversal_holds(const ScanTraversal& tr, const rt::RayBatch& rays) {
+    if (rays.ray_count() == 0) return true;
+    const Box b = ray_bounds(rays);
+    // One cell of margin: a ray ending on the box's face must not be clipped by it.
+    const Eigen::Vector3f lo = (tr.key0.cast<float>() + Eigen::Vector3f::Ones()) * tr.resolution_m;
+    const Eigen::Vector3f hi = ((tr.key0 + tr.dims).cast<float>() - Eigen::Vector3f::Ones()) * tr.resolution_m;
+    return (b.min.array() >= lo.array()).all() && (b.max.array() <= hi.array()).all();
+  }
+
   void update_coverage() {
     if (!entropy.region() || entropy.region_cells() == 0) return;
     const double c = entropy.region_known_fraction();
@@ -355,15 +378,8 @@ struct Explorer::State {
     if (observer.frame) observer.frame(frame);
     const onboard::PreparedScan scan = robot.prepare(frame);
     ledger.record("raw", MessageKind::RawScan, link::raw_scan_message_bytes(static_cast<std::size_t>(frame.points.cols())), t);
-    // The evaluation's metrics grid and the onboard module share nothing but the scan's rays: the
-    // metrics update runs as a task beside the mapping (each is deterministic on its own, so step
-    // mode stays so).
-    runtime.threads().run_beside(
-        [&] {
-          rt::ScopedTimer timer(&runtime.profiler(), "metrics.entropy");
-          entropy.insert_rays(runtime, scan.rays.batch());
-        },
-        [&] { robot.insert(scan); });
+    robot.insert(scan);
+    update_metrics_grid(scan);
     send_outbox();
     update_coverage();
     ++summary.frames;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
@@ -41,6 +42,16 @@ double EntropyGrid::cell_entropy_nats(float log_odds) {
   const double a = std::abs(static_cast<double>(log_odds));
   const double e = std::exp(-a);
   return std::log1p(e) + a * e / (1.0 + e);
+}
+
+std::int64_t EntropyGrid::entropy_units(float log_odds) {
+  // Log-odds are sums of the same two increments between the clamps: a few hundred distinct values
+  // recur, so a direct-mapped cache of the exact term replaces nearly every exp/log1p pair.
+  std::uint32_t bits;
+  std::memcpy(&bits, &log_odds, sizeof bits);
+  UnitsCacheEntry& e = units_cache_[(bits * 2654435761u) >> (32 - kUnitsCacheLog2)];
+  if (e.bits != bits || !e.valid) e = {bits, true, to_units(cell_entropy_nats(log_odds))};
+  return e.units;
 }
 
 GridView DenseCells::view() const {
@@ -255,14 +266,30 @@ bool EntropyGrid::insert_window(rt::Runtime& runtime, std::size_t group_begin, s
   const rt::RayGrid window{Eigen::Vector3f::Zero(), dims, 1.0f};
   rt::raytrace_mark(runtime, batch, window, rt::RaytraceOptions{}, marks_);
 
-  // Pass 2 here rather than in the kernel: each update also swaps the cell's entropy term.
+  apply_marks(origin_key_ + K, dims, marks_.data(), marks_.size(), false);
+  return true;
+}
+
+bool EntropyGrid::apply_traversal(const ScanTraversal& scan) {
+  if (scan.resolution_m != spec_.resolution_m || (scan.dims.array() <= 0).any() || !scan.marks) return false;
+  const std::size_t cells = static_cast<std::size_t>(scan.dims.x()) * static_cast<std::size_t>(scan.dims.y()) *
+                            static_cast<std::size_t>(scan.dims.z());
+  if (scan.mark_words != (cells + 15) / 16) return false;
+  apply_marks(scan.key0, scan.dims, scan.marks, scan.mark_words, true);
+  return true;
+}
+
+void EntropyGrid::apply_marks(const Eigen::Vector3i& base, const Eigen::Vector3i& dims, const std::uint32_t* marks,
+                              std::size_t words, bool clip) {
+  // Pass 2 here rather than in the kernel: each update also swaps the cell's entropy term. With
+  // `clip`, marks outside the bounds are dropped (a window of our own never has any).
   const std::size_t nx = static_cast<std::size_t>(dims.x()), ny = static_cast<std::size_t>(dims.y());
-  const std::size_t count = window.cell_count();
-  const Eigen::Vector3i base = origin_key_ + K;
+  const std::size_t count = nx * ny * static_cast<std::size_t>(dims.z());
+  const Eigen::Vector3i key_lo = origin_key_, key_hi = origin_key_ + spec_.dims;
   Eigen::Vector3i last_block(std::numeric_limits<int>::min(), 0, 0);
   Cells::Block* block = nullptr;
-  for (std::size_t w = 0; w < marks_.size(); ++w) {
-    const std::uint32_t word = marks_[w];
+  for (std::size_t w = 0; w < words; ++w) {
+    const std::uint32_t word = marks[w];
     if (word == 0) continue;
     for (std::size_t j = 0; j < 16; ++j) {
       const std::uint32_t m = (word >> (2 * j)) & 3u;
@@ -270,6 +297,7 @@ bool EntropyGrid::insert_window(rt::Runtime& runtime, std::size_t group_begin, s
       if (m == 0 || lin >= count) continue;
       const Eigen::Vector3i key = base + Eigen::Vector3i(static_cast<int>(lin % nx), static_cast<int>((lin / nx) % ny),
                                                          static_cast<int>(lin / (nx * ny)));
+      if (clip && ((key.array() < key_lo.array()).any() || (key.array() >= key_hi.array()).any())) continue;
       const Eigen::Vector3i bkey = Cells::block_of(key);
       if (bkey != last_block) {
         block = &cells_.block(bkey);
@@ -277,7 +305,7 @@ bool EntropyGrid::insert_window(rt::Runtime& runtime, std::size_t group_begin, s
       }
       float& cell = block->cells[static_cast<std::size_t>(Cells::index_in_block(key))];
       const bool was_known = is_known(cell);
-      const std::int64_t before = was_known ? to_units(cell_entropy_nats(cell)) : kUnknownUnits;
+      const std::int64_t before = was_known ? entropy_units(cell) : kUnknownUnits;
       // The kernel's pass-2 formula (kernels/raytrace.h gmmx_rt_apply_cell).
       float v = (was_known ? cell : 0.0f) + ((m & rt::kMarkOccupied) ? params_.hit : params_.miss);
       v = v < params_.clamp_min ? params_.clamp_min : (v > params_.clamp_max ? params_.clamp_max : v);
@@ -286,11 +314,10 @@ bool EntropyGrid::insert_window(rt::Runtime& runtime, std::size_t group_begin, s
         ++known_cells_;
         if (region_ && region_->contains(key)) ++region_known_;
       }
-      known_units_ += to_units(cell_entropy_nats(v)) - before;
+      known_units_ += entropy_units(v) - before;
     }
   }
   entropy_nats_ = max_entropy_nats() + static_cast<double>(known_units_) / kUnitsPerNat;
-  return true;
 }
 
 }  // namespace gmmx

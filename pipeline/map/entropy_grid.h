@@ -16,6 +16,7 @@
 // every second costs nothing. Region coverage: given a set of "reachable" cells (the ground truth of
 // pipeline/sim/reachable.h), the grid also counts the known cells inside it, incrementally.
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -74,6 +75,13 @@ class EntropyGrid {
   /// Raw scan, split at r_max (pipeline/map/scan_rays.h); rays are clipped to the bounds.
   void insert_scan(rt::Runtime& runtime, const Frame& frame);
   void insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays);
+  /// Applies a scan another grid on the same lattice has traced (e.g. the onboard local grid's, see
+  /// Onboard::last_raw_traversal), as insert_rays would: the same updates wherever the two tracers
+  /// agree, which is every cell but those of rays grazing a cell face (float rounding of the two
+  /// grids' frames). Marks outside the bounds are dropped. The traversal must hold every ray of the
+  /// scan (the caller checks that its box holds the scan's r_max ball). Returns false, changing
+  /// nothing, when its resolution differs from this grid's or it is malformed.
+  bool apply_traversal(const ScanTraversal& scan);
 
   /// Incremental H in nats.
   double entropy_nats() const { return entropy_nats_; }
@@ -109,6 +117,10 @@ class EntropyGrid {
 
  private:
   bool insert_window(rt::Runtime& runtime, std::size_t group_begin, std::size_t group_end);
+  /// to_units(cell_entropy_nats(l)) through a small cache (same values).
+  std::int64_t entropy_units(float log_odds);
+  void apply_marks(const Eigen::Vector3i& base_key, const Eigen::Vector3i& dims, const std::uint32_t* marks,
+                   std::size_t words, bool clip);
 
   EntropyGridConfig config_;
   rt::LogOddsParams params_;
@@ -128,6 +140,13 @@ class EntropyGrid {
   std::vector<std::uint32_t> group_begin_;
   std::vector<float> win_origins_, win_endpoints_;
   std::vector<std::uint32_t> marks_;
+  static constexpr int kUnitsCacheLog2 = 10;
+  struct UnitsCacheEntry {
+    std::uint32_t bits = 0;
+    bool valid = false;
+    std::int64_t units = 0;
+  };
+  std::array<UnitsCacheEntry, std::size_t{1} << kUnitsCacheLog2> units_cache_{};
 };
 
 }  // namespace gmmx

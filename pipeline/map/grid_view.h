@@ -64,4 +64,15 @@ struct GridView {
   }
 };
 
+/// The cells one ray-traced scan touched: the ray tracer's pass-1 mask (runtime/raytrace.h: 2 bits
+/// per cell, kMarkFree | kMarkOccupied, 16 cells per word) over a box of lattice keys, so that a
+/// second grid on the same lattice can apply the scan without tracing it again.
+struct ScanTraversal {
+  Eigen::Vector3i key0 = Eigen::Vector3i::Zero();  ///< lattice key of the box's cell (0, 0, 0)
+  Eigen::Vector3i dims = Eigen::Vector3i::Zero();  ///< cells per axis (linear order as GridSpec)
+  float resolution_m = 0.0f;
+  const std::uint32_t* marks = nullptr;            ///< ceil(cells / 16) words
+  std::size_t mark_words = 0;
+};
+
 }  // namespace gmmx

@@ -194,7 +194,13 @@ rt::RaytraceStats LocalGrid::insert(rt::Runtime& runtime, const rt::RayBatch& ra
   rt::RaytraceOptions opt;
   opt.boxes = boxes;
   opt.max_range_m = max_range_m;
-  return rt::raytrace_insert(runtime, rays, ray_grid(), arrays(), params_, opt);
+  marks_key0_ = origin_key_;
+  marks_dims_ = spec_.dims;
+  return rt::raytrace_insert(runtime, rays, ray_grid(), arrays(), params_, opt, marks_);
+}
+
+ScanTraversal LocalGrid::last_traversal() const {
+  return {marks_key0_, marks_dims_, spec_.resolution_m, marks_.data(), marks_.size()};
 }
 
 void LocalGrid::clear() {

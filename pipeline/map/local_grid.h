@@ -100,6 +100,9 @@ class LocalGrid {
   /// (empty: the whole grid).
   rt::RaytraceStats insert(rt::Runtime& runtime, const rt::RayBatch& rays, std::span<const CellBox> boxes = {},
                            float max_range_m = -1.0f);
+  /// The cells the last insert() traced, in lattice keys (the grid's box then). Valid until the next
+  /// insert(); recenter(), clear() and the other updates do not change it.
+  ScanTraversal last_traversal() const;
 
   /// Every cell unknown.
   void clear();
@@ -119,6 +122,9 @@ class LocalGrid {
   Eigen::Vector3i origin_key_ = Eigen::Vector3i::Zero();
   std::vector<float> log_odds_;
   std::vector<std::uint8_t> observed_;
+  std::vector<std::uint32_t> marks_;  // pass-1 mask of the last insert()
+  Eigen::Vector3i marks_key0_ = Eigen::Vector3i::Zero();
+  Eigen::Vector3i marks_dims_ = Eigen::Vector3i::Zero();
 };
 
 /// b_new \ b_old for two key boxes of equal or different size, as at most three disjoint boxes in the

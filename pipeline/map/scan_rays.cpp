@@ -40,10 +40,19 @@ void ScanRays::append(const Frame& frame, float r_max_m, std::span<const std::ui
   const Eigen::Matrix3d R = frame.T_W_S.linear();
   origins_m.insert(origins_m.end(), {static_cast<float>(o.x()), static_cast<float>(o.y()), static_cast<float>(o.z())});
   const double r_max = static_cast<double>(r_max_m);
+  // Room for every entry up front, written through raw pointers; trimmed to the rays kept below.
+  const std::size_t ray0 = occupied.size(), most = static_cast<std::size_t>(n + nd);
+  endpoints_m.resize(3 * (ray0 + most));
+  occupied.resize(ray0 + most);
+  float* ep = endpoints_m.data() + 3 * ray0;
+  std::uint8_t* oc = occupied.data() + ray0;
   auto push = [&](const Eigen::Vector3d& p_S, bool occ) {
     const Eigen::Vector3d p_W = o + R * p_S;
-    endpoints_m.insert(endpoints_m.end(), {static_cast<float>(p_W.x()), static_cast<float>(p_W.y()), static_cast<float>(p_W.z())});
-    occupied.push_back(occ ? 1 : 0);
+    ep[0] = static_cast<float>(p_W.x());
+    ep[1] = static_cast<float>(p_W.y());
+    ep[2] = static_cast<float>(p_W.z());
+    ep += 3;
+    *oc++ = occ ? 1 : 0;
   };
   for (Eigen::Index i = 0; i < n; ++i) {
     const Eigen::Vector3d p = frame.points.col(i).cast<double>();
@@ -65,6 +74,9 @@ void ScanRays::append(const Frame& frame, float r_max_m, std::span<const std::ui
     }
     push(d * (r_max / d.norm()), false);
   }
+  const std::size_t kept = static_cast<std::size_t>(oc - occupied.data());
+  occupied.resize(kept);
+  endpoints_m.resize(3 * kept);
   if (occupied.size() > std::numeric_limits<std::uint32_t>::max()) throw std::length_error("ScanRays: too many rays");
   group_begin.push_back(static_cast<std::uint32_t>(occupied.size()));
 }

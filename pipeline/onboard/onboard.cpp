@@ -142,6 +142,7 @@ InsertReport Onboard::insert(const PreparedScan& scan) {
   report.rays = scan.rays.ray_count();
   report.dropped = scan.rays.dropped;
   const std::uint64_t before = next_keyframe_id_;
+  raw_traced_ = false;
   if (cfg_.mode == MapMode::Mcg)
     map_mcg(scan);
   else
@@ -188,6 +189,7 @@ void Onboard::map_mcg(const PreparedScan& scan) {
   } else if (cfg_.non_keyframes == NonKeyframeInsert::Raw) {
     rt::ScopedTimer timer(prof, "map.insert");
     local_.insert(runtime_, scan.rays.batch());
+    raw_traced_ = true;
   }
 }
 
@@ -202,6 +204,7 @@ void Onboard::map_og(const PreparedScan& scan) {
   {
     rt::ScopedTimer timer(prof, "map.insert");
     changes = og_.insert_rays(runtime_, scan.rays.batch(), &local_);
+    raw_traced_ = true;  // insert_rays ends with the whole batch into the local grid
   }
   rt::ScopedTimer timer(prof, "link.encode");
   OgChangeset message;
@@ -230,6 +233,11 @@ planner::PlanResult Onboard::plan(const GridView& grid, const planner::State& st
 void Onboard::return_home(bool on) {
   planner_.set_goal(on ? std::optional<Eigen::Vector3f>(home_.cast<float>()) : std::nullopt);
   returning_ = on;
+}
+
+std::optional<ScanTraversal> Onboard::last_raw_traversal() const {
+  if (!raw_traced_) return std::nullopt;
+  return local_.last_traversal();
 }
 
 std::vector<OutboxMessage> Onboard::take_outbox() { return std::exchange(outbox_, {}); }

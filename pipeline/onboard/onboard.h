@@ -152,6 +152,11 @@ class Onboard {
   const LocalGrid& local_grid() const { return local_; }
   const planner::Planner& planner() const { return planner_; }
   std::uint64_t keyframes_sent() const { return next_keyframe_id_; }
+  /// The local-grid cells that the last insert() traced from the frame's raw rays (every ray, cut at
+  /// r_max), in lattice keys; nullopt when that insert did not trace them (a keyframe or a fitted
+  /// scan goes in as GMM samples, a skipped one not at all). Valid until the next insert(). Lets an
+  /// observer keep its own grid on the same lattice without tracing the scan again.
+  std::optional<ScanTraversal> last_raw_traversal() const;
 
  private:
   void map_mcg(const PreparedScan& scan);
@@ -169,6 +174,7 @@ class Onboard {
   int rounds_without_frontier_ = 0;
   bool complete_ = false;
   bool returning_ = false;
+  bool raw_traced_ = false;  // the last insert() traced the frame's raw rays into the local grid
 };
 
 }  // namespace gmmx::onboard
