@@ -291,12 +291,20 @@ void EntropyGrid::apply_marks(const Eigen::Vector3i& base, const Eigen::Vector3i
   for (std::size_t w = 0; w < words; ++w) {
     const std::uint32_t word = marks[w];
     if (word == 0) continue;
-    for (std::size_t j = 0; j < 16; ++j) {
+    // Coordinates of the word's first cell, then stepped along x (a word may wrap rows and slices).
+    std::size_t lin = 16 * w;
+    int cx = static_cast<int>(lin % nx), cy = static_cast<int>((lin / nx) % ny), cz = static_cast<int>(lin / (nx * ny));
+    for (std::size_t j = 0; j < 16; ++j, ++lin) {
+      if (j > 0 && ++cx == static_cast<int>(nx)) {
+        cx = 0;
+        if (++cy == static_cast<int>(ny)) {
+          cy = 0;
+          ++cz;
+        }
+      }
       const std::uint32_t m = (word >> (2 * j)) & 3u;
-      const std::size_t lin = 16 * w + j;
       if (m == 0 || lin >= count) continue;
-      const Eigen::Vector3i key = base + Eigen::Vector3i(static_cast<int>(lin % nx), static_cast<int>((lin / nx) % ny),
-                                                         static_cast<int>(lin / (nx * ny)));
+      const Eigen::Vector3i key = base + Eigen::Vector3i(cx, cy, cz);
       if (clip && ((key.array() < key_lo.array()).any() || (key.array() >= key_hi.array()).any())) continue;
       const Eigen::Vector3i bkey = Cells::block_of(key);
       if (bkey != last_block) {

@@ -17,6 +17,7 @@ namespace gmmx::sim {
 struct RayCaster::Impl {
   RTCDevice device = nullptr;
   RTCScene scene = nullptr;
+  bool packet16 = false;  // trace 16-ray packets (Embree's native width here), else 8
   ~Impl() {
     if (scene) rtcReleaseScene(scene);
     if (device) rtcReleaseDevice(device);
@@ -30,7 +31,7 @@ void check(RTCDevice device, const char* what) {
   if (e != RTC_ERROR_NONE) throw std::runtime_error(std::string("Embree error ") + std::to_string(e) + " in " + what);
 }
 
-/// Rays per parallel work item: 16 packets of 16, large enough to amortise the task overhead of a
+/// Rays per parallel work item: 16 packets of 16 (32 of 8), large enough to amortise the task overhead of a
 /// 28.8k-ray scan on a few threads, small enough to balance (113 items per scan).
 constexpr std::size_t kBlockRays = 256;
 
@@ -61,16 +62,29 @@ void trace_single(RTCScene scene, const Eigen::Vector3f& o, const Eigen::Matrix3
   }
 }
 
+/// Embree's packet types and entry points by width.
+template <int W> struct Packet;
+template <> struct Packet<8> {
+  using RayHit = RTCRayHit8;
+  static void intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* rh) { rtcIntersect8(valid, s, c, rh); }
+};
+template <> struct Packet<16> {
+  using RayHit = RTCRayHit16;
+  static void intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* rh) { rtcIntersect16(valid, s, c, rh); }
+};
+
+template <int W>
 void trace_packets(RTCScene scene, const Eigen::Vector3f& o, const Eigen::Matrix3Xf& dirs, float tn, float tf,
                    float* out, std::size_t begin, std::size_t end, const std::uint32_t* order) {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;  // neighbouring beams of one scan
-  alignas(64) RTCRayHit16 rh;
-  alignas(64) int valid[16];
-  for (std::size_t b = begin; b < end; b += 16) {
-    const std::size_t n = std::min<std::size_t>(16, end - b);
-    for (std::size_t k = 0; k < 16; ++k) {
+  alignas(64) typename Packet<W>::RayHit rh;
+  alignas(64) int valid[W];
+  constexpr std::size_t w = W;
+  for (std::size_t b = begin; b < end; b += w) {
+    const std::size_t n = std::min<std::size_t>(w, end - b);
+    for (std::size_t k = 0; k < w; ++k) {
       const std::size_t j = b + std::min(k, n - 1);  // inactive lanes repeat the last ray
       const std::size_t i = order ? order[j] : j;
       valid[k] = k < n ? -1 : 0;
@@ -89,7 +103,7 @@ void trace_packets(RTCScene scene, const Eigen::Vector3f& o, const Eigen::Matrix
       rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
     }
-    rtcIntersect16(valid, scene, &ctx, &rh);
+    Packet<W>::intersect(valid, scene, &ctx, &rh);
     for (std::size_t k = 0; k < n; ++k)
       out[order ? order[b + k] : b + k] = rh.hit.geomID[k] != RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar[k] : RayCaster::kNoHit;
   }
@@ -146,6 +160,9 @@ RayCaster::RayCaster(const TriangleMesh& mesh) : mesh_(mesh), impl_(std::make_un
   }
   rtcCommitScene(impl_->scene);
   check(impl_->device, "rtcCommitScene");
+  // 16-ray packets where Embree traces them natively (AVX-512), else 8 (AVX2 and below, where a
+  // 16-ray packet is split by Embree).
+  impl_->packet16 = rtcGetDeviceProperty(impl_->device, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED) != 0;
 }
 
 RayCaster::~RayCaster() = default;
@@ -165,7 +182,8 @@ void RayCaster::intersect(const Eigen::Vector3f& origin, const Eigen::Matrix3Xf&
   if (n == 0) return;
   auto body = [&](std::size_t b, std::size_t e) {
     if (mode == TraceMode::Single) trace_single(impl_->scene, origin, dirs, t_near_m, t_far_m, out, b, e, order);
-    else trace_packets(impl_->scene, origin, dirs, t_near_m, t_far_m, out, b, e, order);
+    else if (impl_->packet16) trace_packets<16>(impl_->scene, origin, dirs, t_near_m, t_far_m, out, b, e, order);
+    else trace_packets<8>(impl_->scene, origin, dirs, t_near_m, t_far_m, out, b, e, order);
   };
   if (!budget || budget->threads() <= 1 || n <= kBlockRays) {
     body(0, n);

@@ -17,7 +17,9 @@ namespace gmmx::sim {
 /// How batched rays are traced (the benchmark compares them on identical rays).
 enum class TraceMode {
   Single,    ///< rtcIntersect1 per ray (the baseline)
-  Packet16,  ///< rtcIntersect16 packets of 16 neighbouring rays (coherent in a scan)
+  /// Packets of neighbouring rays (coherent in a scan): rtcIntersect16 where Embree traces 16 rays
+  /// natively (AVX-512), else rtcIntersect8 (Embree splits a 16-ray packet on AVX2).
+  Packet16,
 };
 
 class RayCaster {
@@ -39,9 +41,9 @@ class RayCaster {
   /// Traces rays from one origin along the unit directions `dirs` (3 x N, world frame), writing the
   /// hit distances (kNoHit for none) to out[0..N). `budget` spreads blocks of rays over threads;
   /// nullptr traces on the calling thread. Each ray's result is independent of the split.
-  /// `order` (optional, a permutation of 0..N-1) is the order rays are traced in: packet k holds
-  /// rays order[16k..16k+15], so callers put similar directions together (results still go to
-  /// out[ray]).
+  /// `order` (optional, a permutation of 0..N-1) is the order rays are traced in: packet k of width
+  /// W holds rays order[Wk..Wk+W-1], so callers put similar directions together (results still go
+  /// to out[ray]).
   void intersect(const Eigen::Vector3f& origin, const Eigen::Matrix3Xf& dirs, float t_near_m, float t_far_m,
                  float* out, const rt::ThreadBudget* budget, TraceMode mode = TraceMode::Packet16,
                  const std::uint32_t* order = nullptr) const;
