@@ -32,3 +32,10 @@ if(GMMX_OPENVDB_INCLUDE_DIR AND GMMX_OPENVDB_LIBRARY)
 else()
   message(STATUS "OpenVDB not found: bench_sparse is built without its OpenVDB cases (install libopenvdb-dev)")
 endif()
+
+# tools/bench on one tiny filter in --quick mode: what it stores and the page it writes (no timing).
+if(GMMX_BUILD_TESTS)
+  add_test(NAME tools_bench COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/scripts/test_tools_bench.py
+                                    ${PROJECT_SOURCE_DIR}/tools/bench $<TARGET_FILE_DIR:bench_map>)
+  set_tests_properties(tools_bench PROPERTIES TIMEOUT 120 ENVIRONMENT "GMMX_BACKEND=cpu")
+endif()
