@@ -74,6 +74,22 @@ with tempfile.TemporaryDirectory() as tmp:
     with open(doc2) as f:
         check(f.read() == page, "--report reproduces the page")
 
+    # --readme: the summary block between the markers gets the summary pairs, the rest is kept.
+    readme = os.path.join(tmp, "README.md")
+    with open(readme, "w") as f:
+        f.write("# x\n\nbefore\n<!-- tools/bench summary: generated from a stored result, do not edit -->\nstale\n"
+                "<!-- end of tools/bench summary -->\nafter\n")
+    tool("--report", run_dir, "--doc", doc2, "--readme", readme)
+    with open(readme) as f:
+        text = f.read()
+    check("stale" not in text and "before\n" in text and text.endswith("after\n"), "README block replaced, rest kept")
+    row = [l for l in text.splitlines() if "std::normal_distribution" in l]
+    check(len(row) == 1 and f"{expected:.3g}x faster" in row[0], f"README summary row {row}")
+    with open(readme, "w") as f:
+        f.write("# no markers\n")
+    p = tool("--report", run_dir, "--doc", doc2, "--readme", readme, ok=False)
+    check(p.returncode != 0 and "summary block" in p.stderr, "README without markers refused")
+
     # --compare of two runs: a row per shared case, B / A recomputed from the files.
     tool("--programs", "bench_map", "--filter", FILTER, "--quick", "--results", results, "--name", "b", "--no-doc")
     check(not os.path.exists(os.path.join(tmp, "b.md")), "--no-doc writes nothing")
