@@ -84,7 +84,7 @@ with tempfile.TemporaryDirectory() as tmp:
         text = f.read()
     check("stale" not in text and "before\n" in text and text.endswith("after\n"), "README block replaced, rest kept")
     row = [l for l in text.splitlines() if "std::normal_distribution" in l]
-    check(len(row) == 1 and f"{expected:.3g}x faster" in row[0], f"README summary row {row}")
+    check(len(row) == 1 and f"| {expected:.3g}x |" in row[0], f"README summary row {row}")
     with open(readme, "w") as f:
         f.write("# no markers\n")
     p = tool("--report", run_dir, "--doc", doc2, "--readme", readme, ok=False)
