@@ -7,7 +7,7 @@
 
 namespace gmmx::fallback {
 
-void csqmi_beams(const rt::ThreadBudget& budget, const rt::CsqmiGrid& grid, std::span<const float> endpoints,
+void csqmi_beams(const rt::CsqmiGrid& grid, std::span<const float> endpoints,
                  std::span<const float> beams, int n_steps, float delta, float r_max, float inv_4s2, int band,
                  const std::vector<float>& kern, float certain_free_lo, float certain_occ_lo, std::span<float> out) {
   const int n_beams = static_cast<int>(beams.size() / 3);
@@ -16,15 +16,13 @@ void csqmi_beams(const rt::ThreadBudget& budget, const rt::CsqmiGrid& grid, std:
   const std::uint8_t* obs = grid.observed.data();
   const int nx = grid.dims.x(), ny = grid.dims.y(), nz = grid.dims.z();
   const float gx = grid.origin_m.x(), gy = grid.origin_m.y(), gz = grid.origin_m.z();
-  budget.run([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items, 16), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        const int e = static_cast<int>(i / static_cast<std::size_t>(n_beams));
-        const int b = static_cast<int>(i % static_cast<std::size_t>(n_beams));
-        out[i] = gmmx_csqmi_item(lo, obs, nx, ny, nz, gx, gy, gz, grid.resolution_m, endpoints.data(), beams.data(), e,
-                                 b, n_steps, delta, r_max, inv_4s2, band, kern.data(), certain_free_lo, certain_occ_lo);
-      }
-    });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items, 16), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      const int e = static_cast<int>(i / static_cast<std::size_t>(n_beams));
+      const int b = static_cast<int>(i % static_cast<std::size_t>(n_beams));
+      out[i] = gmmx_csqmi_item(lo, obs, nx, ny, nz, gx, gy, gz, grid.resolution_m, endpoints.data(), beams.data(), e, b,
+                               n_steps, delta, r_max, inv_4s2, band, kern.data(), certain_free_lo, certain_occ_lo);
+    }
   });
 }
 

@@ -68,7 +68,7 @@ struct Chunk {
 
 /// E-step and statistics of one chunk of one window: Eq. (1) per point with a max-shifted
 /// log-sum-exp, then the sums of Eqs. (2)-(4) about each component's current mean.
-void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t start, std::uint32_t count,
+void process_chunk(const EmStepArgs& a, const rt::EmWindow& w, std::uint32_t start, std::uint32_t count,
                    double* stats, double* log_likelihood) {
   const std::uint32_t M = w.component_count;
   const float* c = a.constants + static_cast<std::size_t>(w.component_offset) * GMMX_EM_CONST_STRIDE;
@@ -186,13 +186,13 @@ void process_chunk(const EmStepArgs& a, const EmWindowView& w, std::uint32_t sta
 
 }  // namespace
 
-std::size_t em_window_scratch_size(const EmWindowView& w) {
+std::size_t em_window_scratch_size(const rt::EmWindow& w) {
   const std::size_t chunks = (std::size_t{w.point_count} + kEmChunkPoints - 1) / kEmChunkPoints;
   return chunks * (static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1);
 }
 
 void em_step_window(const EmStepArgs& a, std::uint32_t window, std::span<double> scratch, bool parallel_chunks) {
-  const EmWindowView& w = a.windows[window];
+  const rt::EmWindow& w = a.windows[window];
   const std::uint32_t chunks = (w.point_count + kEmChunkPoints - 1) / kEmChunkPoints;
   const std::size_t width = static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1;
   if (scratch.size() < chunks * width) throw std::invalid_argument("em_step_window: scratch too small");
@@ -231,7 +231,7 @@ void em_step(const EmStepArgs& a) {
   std::size_t slots = 0;
   for (std::size_t i = 0; i < a.active_count; ++i) {
     const std::uint32_t wi = a.active[i];
-    const EmWindowView& w = a.windows[wi];
+    const rt::EmWindow& w = a.windows[wi];
     const std::size_t width = static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE + 1;
     for (std::uint32_t s = 0; s < w.point_count; s += kEmChunkPoints) {
       chunks.push_back({wi, s, std::min(kEmChunkPoints, w.point_count - s), slots});
@@ -244,7 +244,7 @@ void em_step(const EmStepArgs& a) {
       [&](const tbb::blocked_range<std::size_t>& range) {
         for (std::size_t i = range.begin(); i != range.end(); ++i) {
           const Chunk& ch = chunks[i];
-          const EmWindowView& w = a.windows[ch.window];
+          const rt::EmWindow& w = a.windows[ch.window];
           double* slot = partials.data() + ch.slot;
           process_chunk(a, w, ch.start, ch.count, slot + 1, slot);
         }
@@ -252,13 +252,13 @@ void em_step(const EmStepArgs& a) {
       tbb::simple_partitioner());
   // Reduce in chunk order (the same whatever thread ran which chunk).
   for (std::size_t i = 0; i < a.active_count; ++i) {
-    const EmWindowView& w = a.windows[a.active[i]];
+    const rt::EmWindow& w = a.windows[a.active[i]];
     std::fill_n(a.component_stats + static_cast<std::size_t>(w.component_offset) * GMMX_EM_STAT_STRIDE,
                 static_cast<std::size_t>(w.component_count) * GMMX_EM_STAT_STRIDE, 0.0);
     a.window_log_likelihood[a.active[i]] = 0.0;
   }
   for (const Chunk& ch : chunks) {
-    const EmWindowView& w = a.windows[ch.window];
+    const rt::EmWindow& w = a.windows[ch.window];
     const double* slot = partials.data() + ch.slot;
     a.window_log_likelihood[ch.window] += slot[0];
     double* dst = a.component_stats + static_cast<std::size_t>(w.component_offset) * GMMX_EM_STAT_STRIDE;

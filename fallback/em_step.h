@@ -7,21 +7,15 @@
 #include <cstdint>
 #include <span>
 
-namespace gmmx::fallback {
+#include "runtime/em_step_types.h"
 
-struct EmWindowView {
-  std::uint32_t point_offset;
-  std::uint32_t point_count;
-  std::uint32_t component_offset;
-  std::uint32_t component_count;
-  float centre[3];
-};
+namespace gmmx::fallback {
 
 struct EmStepArgs {
   const float* x;
   const float* y;
   const float* z;
-  const EmWindowView* windows;
+  const rt::EmWindow* windows;
   const float* constants;            ///< GMMX_EM_CONST_STRIDE per component
   const std::uint32_t* active;       ///< window indices
   std::size_t active_count;
@@ -37,7 +31,7 @@ inline constexpr std::uint32_t kEmChunkPoints = 512;
 void em_step(const EmStepArgs& args);
 
 /// Doubles of scratch em_step_window needs for window w (its chunks' partials).
-std::size_t em_window_scratch_size(const EmWindowView& w);
+std::size_t em_window_scratch_size(const rt::EmWindow& w);
 
 /// em_step for the single window args.windows[window] (args.active is not read): the same chunk
 /// partition, arithmetic and reduction order, so its statistics are bit-identical to em_step's.

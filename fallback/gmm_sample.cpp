@@ -30,15 +30,13 @@ void sample_component_range(const rt::SampleBatch& batch, std::size_t m, std::ui
   }
 }
 
-void gmm_sample(const rt::ThreadBudget& budget, const rt::SampleBatch& batch, std::span<float> out) {
+void gmm_sample(const rt::SampleBatch& batch, std::span<float> out) {
   const std::size_t M = batch.component_count();
-  budget.run([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, M, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t m = r.begin(); m != r.end(); ++m) {
-        const std::uint32_t begin = batch.offsets[m], end = batch.offsets[m + 1];
-        sample_component_range(batch, m, 0, end - begin, out.data() + 3 * std::size_t{begin});
-      }
-    });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, M, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t m = r.begin(); m != r.end(); ++m) {
+      const std::uint32_t begin = batch.offsets[m], end = batch.offsets[m + 1];
+      sample_component_range(batch, m, 0, end - begin, out.data() + 3 * std::size_t{begin});
+    }
   });
 }
 

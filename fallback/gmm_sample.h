@@ -5,12 +5,12 @@
 #include <cstdint>
 #include <span>
 
-#include "runtime/gmm_sample.h"
-#include "runtime/thread_budget.h"
+#include "runtime/gmm_sample_types.h"
 
 namespace gmmx::fallback {
 
-void gmm_sample(const rt::ThreadBudget& budget, const rt::SampleBatch& batch, std::span<float> out);
+/// Runs inside the caller's TBB arena (the runtime's ThreadBudget).
+void gmm_sample(const rt::SampleBatch& batch, std::span<float> out);
 
 /// Samples [j0, j1) of component m of the batch into out (3 floats each), serially: the loop
 /// gmm_sample runs per component, for callers that consume samples in chunks (the fused

@@ -8,7 +8,7 @@
 
 namespace gmmx::fallback {
 
-void ray_box(const rt::ThreadBudget& budget, const rt::RayBoxBatch& batch, std::span<const std::uint32_t> origin_of,
+void ray_box(const rt::RayBoxBatch& batch, std::span<const std::uint32_t> origin_of,
              std::span<std::uint32_t> masks) {
   const std::size_t N = batch.segment_count();
   const auto B = static_cast<gmmx_u32>(batch.box_count());
@@ -26,10 +26,8 @@ void ray_box(const rt::ThreadBudget& budget, const rt::RayBoxBatch& batch, std::
     body(0, N);
     return;
   }
-  budget.run([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, N, 1024),
-                      [&](const tbb::blocked_range<std::size_t>& r) { body(r.begin(), r.end()); });
-  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, N, 1024),
+                    [&](const tbb::blocked_range<std::size_t>& r) { body(r.begin(), r.end()); });
 }
 
 }  // namespace gmmx::fallback

@@ -5,9 +5,10 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
-#include "runtime/raytrace.h"
+#include "runtime/raytrace_types.h"
 
 namespace gmmx::fallback {
 

@@ -131,8 +131,10 @@ void csqmi(Runtime& runtime, const CsqmiGrid& grid, const CsqmiParams& params, s
 #endif
         },
         [&](const ThreadBudget& budget) {
-          fallback::csqmi_beams(budget, grid, endpoints, beams, n_steps, delta, params.r_max_m, inv_4s2, band, kern,
-                                params.certain_free_log_odds, params.certain_occupied_log_odds, per_beam);
+          budget.run([&] {
+            fallback::csqmi_beams(grid, endpoints, beams, n_steps, delta, params.r_max_m, inv_4s2, band, kern,
+                                  params.certain_free_log_odds, params.certain_occupied_log_odds, per_beam);
+          });
         });
   }
   // Fixed-order double reduction per endpoint (independent beams are summed, Sec. V-B).

@@ -49,16 +49,6 @@ void validate_em_batch(const EmBatch& batch) {
 
 namespace {
 
-std::vector<fallback::EmWindowView> cpu_views(const EmBatch& batch) {
-  std::vector<fallback::EmWindowView> views(batch.windows.size());
-  for (std::size_t i = 0; i < views.size(); ++i) {
-    const auto& w = batch.windows[i];
-    views[i] = {w.point_offset, w.point_count, w.component_offset, w.component_count,
-                {w.centre[0], w.centre[1], w.centre[2]}};
-  }
-  return views;
-}
-
 void check_constants_finite(const EmWindow& win, std::span<const float> constants) {
   for (std::size_t k = std::size_t{win.component_offset} * GMMX_EM_CONST_STRIDE;
        k < (std::size_t{win.component_offset} + win.component_count) * GMMX_EM_CONST_STRIDE; ++k)
@@ -102,11 +92,10 @@ void em_step(Runtime& runtime, const EmBatch& batch, std::span<const float> cons
 #endif
       },
       [&](const ThreadBudget& budget) {
-        const std::vector<fallback::EmWindowView> views = cpu_views(batch);
         fallback::EmStepArgs args{batch.x.data(),
                                   batch.y.data(),
                                   batch.z.data(),
-                                  views.data(),
+                                  batch.windows.data(),
                                   constants.data(),
                                   active.data(),
                                   active.size(),
@@ -117,23 +106,23 @@ void em_step(Runtime& runtime, const EmBatch& batch, std::span<const float> cons
 }
 
 EmCpuWindows::EmCpuWindows(const EmBatch& batch)
-    : batch_(batch), components_(batch.component_count()), views_((validate_em_batch(batch), cpu_views(batch))) {}
+    : batch_(batch), components_((validate_em_batch(batch), batch.component_count())) {}
 
 void EmCpuWindows::prepare(EmStatistics& out) const {
   out.component.resize(components_ * GMMX_EM_STAT_STRIDE, 0.0);
   out.log_likelihood.resize(batch_.windows.size(), 0.0);
 }
 
-std::size_t EmCpuWindows::scratch_size(std::uint32_t w) const { return fallback::em_window_scratch_size(views_.at(w)); }
+std::size_t EmCpuWindows::scratch_size(std::uint32_t w) const { return fallback::em_window_scratch_size(batch_.windows.at(w)); }
 
 void EmCpuWindows::step(std::uint32_t w, std::span<const float> constants, EmStatistics& out,
                         std::span<double> scratch, bool parallel_chunks) const {
-  if (w >= views_.size()) throw std::invalid_argument("em_step: window " + std::to_string(w) + " does not exist");
+  if (w >= batch_.windows.size()) throw std::invalid_argument("em_step: window " + std::to_string(w) + " does not exist");
   check_constants_size(components_, constants);
   check_constants_finite(batch_.windows[w], constants);
-  if (out.component.size() != components_ * GMMX_EM_STAT_STRIDE || out.log_likelihood.size() != views_.size())
+  if (out.component.size() != components_ * GMMX_EM_STAT_STRIDE || out.log_likelihood.size() != batch_.windows.size())
     throw std::invalid_argument("em_step: statistics not prepared for this batch");
-  const fallback::EmStepArgs args{batch_.x.data(), batch_.y.data(), batch_.z.data(), views_.data(), constants.data(),
+  const fallback::EmStepArgs args{batch_.x.data(), batch_.y.data(), batch_.z.data(), batch_.windows.data(), constants.data(),
                                   nullptr, 0, out.component.data(), out.log_likelihood.data()};
   fallback::em_step_window(args, w, scratch, parallel_chunks);
 }

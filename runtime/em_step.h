@@ -25,19 +25,11 @@
 #include <span>
 #include <vector>
 
-#include "fallback/em_step.h"
 #include "kernels/em_step.h"
+#include "runtime/em_step_types.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::rt {
-
-struct EmWindow {
-  std::uint32_t point_offset = 0;
-  std::uint32_t point_count = 0;
-  std::uint32_t component_offset = 0;
-  std::uint32_t component_count = 0;
-  float centre[3] = {0.0f, 0.0f, 0.0f};  ///< m, subtracted from the window's points
-};
 
 /// The points and windows of one fit. Built once; the OpenCL backend uploads it on first use and
 /// keeps the device copy in device_state until the batch is destroyed or invalidate() is called.
@@ -97,7 +89,6 @@ class EmCpuWindows {
  private:
   const EmBatch& batch_;
   std::size_t components_;
-  std::vector<fallback::EmWindowView> views_;
 };
 
 }  // namespace gmmx::rt

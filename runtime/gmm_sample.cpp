@@ -17,13 +17,13 @@ void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float
 }  // namespace detail
 #endif
 
-void append_sample_factors(const GaussianComponent& c, std::vector<float>& factors) {
-  for (float v : c.cov)
+void append_sample_factors(std::span<const float, 3> mean, std::span<const float, 6> cov, std::vector<float>& factors) {
+  for (float v : cov)
     if (!std::isfinite(v)) throw std::invalid_argument("gmm_sample: non-finite covariance");
-  for (float v : c.mean)
+  for (float v : mean)
     if (!std::isfinite(v)) throw std::invalid_argument("gmm_sample: non-finite mean");
   // Cholesky of the symmetric covariance in double: Sigma = L L^T.
-  const double a = c.cov[0], b = c.cov[1], d = c.cov[2], e = c.cov[3], f = c.cov[4], g = c.cov[5];
+  const double a = cov[0], b = cov[1], d = cov[2], e = cov[3], f = cov[4], g = cov[5];
   const double l00s = a;
   if (!(l00s > 0.0)) throw std::invalid_argument("gmm_sample: covariance is not positive definite");
   const double l00 = std::sqrt(l00s);
@@ -35,7 +35,7 @@ void append_sample_factors(const GaussianComponent& c, std::vector<float>& facto
   const double l22s = g - l20 * l20 - l21 * l21;
   if (!(l22s > 0.0)) throw std::invalid_argument("gmm_sample: covariance is not positive definite");
   const double l22 = std::sqrt(l22s);
-  factors.insert(factors.end(), {c.mean[0], c.mean[1], c.mean[2], static_cast<float>(l00), static_cast<float>(l10),
+  factors.insert(factors.end(), {mean[0], mean[1], mean[2], static_cast<float>(l00), static_cast<float>(l10),
                                  static_cast<float>(l11), static_cast<float>(l20), static_cast<float>(l21),
                                  static_cast<float>(l22)});
 }
@@ -70,7 +70,7 @@ void gmm_sample(Runtime& runtime, const SampleBatch& batch, std::span<float> out
         throw std::runtime_error("built without OpenCL");
 #endif
       },
-      [&](const ThreadBudget& budget) { fallback::gmm_sample(budget, batch, out); });
+      [&](const ThreadBudget& budget) { budget.run([&] { fallback::gmm_sample(batch, out); }); });
 }
 
 }  // namespace gmmx::rt

@@ -15,28 +15,17 @@
 #include <span>
 #include <vector>
 
-#include "pipeline/gmm.h"
+#include "runtime/gmm_sample_types.h"
 
 namespace gmmx::rt {
 
 class Runtime;
 
-inline constexpr std::size_t kSampleFactorStride = 9;  ///< = GMMX_SAMPLE_FACTOR_STRIDE
-
-struct SampleBatch {
-  std::span<const float> factors;         ///< kSampleFactorStride * M: mu (3), l00 l10 l11 l20 l21 l22
-  std::span<const std::uint64_t> keys;    ///< M stream keys (e.g. keyframe id << 32 | component index)
-  std::span<const std::uint32_t> offsets; ///< M + 1 ascending, offsets[0] = 0, offsets[M] = N samples
-  std::uint64_t seed = 0;
-
-  std::size_t component_count() const { return keys.size(); }
-  std::size_t sample_count() const { return offsets.empty() ? 0 : offsets.back(); }
-};
-
-/// Appends the factors of c to `factors` (mean, then the Cholesky factor of the covariance computed
-/// in double). Throws std::invalid_argument if c is not finite or its covariance is not symmetric
-/// positive definite.
-void append_sample_factors(const GaussianComponent& c, std::vector<float>& factors);
+/// Appends the factors of N(mean, cov) to `factors` (mean, then the Cholesky factor of the
+/// covariance computed in double); cov is the upper triangle xx, xy, xz, yy, yz, zz (the layout of
+/// GaussianComponent). Throws std::invalid_argument if either is not finite or the covariance is not
+/// symmetric positive definite.
+void append_sample_factors(std::span<const float, 3> mean, std::span<const float, 6> cov, std::vector<float>& factors);
 
 /// Throws std::invalid_argument on inconsistent sizes, offsets not ascending from 0, non-finite
 /// factors or more than 2^32 - 1 samples.

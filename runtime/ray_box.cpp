@@ -74,7 +74,7 @@ void ray_box(Runtime& runtime, const RayBoxBatch& batch, std::span<std::uint32_t
         throw std::runtime_error("built without OpenCL");
 #endif
       },
-      [&](const ThreadBudget& budget) { fallback::ray_box(budget, batch, origin_of, masks); });
+      [&](const ThreadBudget& budget) { budget.run([&] { fallback::ray_box(batch, origin_of, masks); }); });
 }
 
 }  // namespace gmmx::rt

@@ -40,6 +40,11 @@ foreach(src IN LISTS GMMX_TEST_SOURCES)
 endforeach()
 add_subdirectory(install)
 
+# The include direction of the layout (kernels/ <- fallback/ <- runtime/ <- pipeline/, onboard never
+# harness): the tree must pass, and each rule must catch a planted violation.
+add_test(NAME layering COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layering.py ${PROJECT_SOURCE_DIR})
+add_test(NAME layering_self_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layering.py --self-test)
+
 # tests/fault/: a library preloaded ahead of the OpenCL ICD loader that makes chosen OpenCL calls
 # fail (test_fault_injection). Not sanitized: it is loaded into the CLI before anything else.
 if(GMMX_WITH_OPENCL)

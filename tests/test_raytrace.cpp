@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 #include <octomap/octomap.h>
 
+#include "pipeline/gmm.h"
 #include "pipeline/map/local_grid.h"
 #include "reference/raytrace_reference.h"
 #include "runtime/gmm_sample.h"
@@ -374,7 +375,7 @@ TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
     const std::uint32_t o = m % 3;
     c.set_mean(origins[o] + rng.uniform(0.5f, 4.0f) * d.normalized());
     c.set_cov(Eigen::Matrix3f::Identity() * rng.uniform(0.005f, 0.05f));
-    rt::append_sample_factors(c, factors);
+    rt::append_sample_factors(c.mean, c.cov, factors);
     keys.push_back((std::uint64_t{m} << 32) | m);
     offsets.push_back(offsets.back() + 50 + 37 * (m % 5));  // uneven counts across lane groups
     origin_of.push_back(o);

@@ -71,7 +71,7 @@ SamplePlan plan_samples(std::span<const SampleSource> sources, std::span<const s
                                   " components but " + std::to_string(counts[s].size()) + " counts");
     for (std::size_t m = 0; m < g->size(); ++m) {
       if (counts[s][m] == 0) continue;  // no factor needed (and a degenerate unused component is fine)
-      rt::append_sample_factors(g->components[m], plan.factors);
+      rt::append_sample_factors(g->components[m].mean, g->components[m].cov, plan.factors);
       plan.keys.push_back((sources[s].stream << 32) | static_cast<std::uint64_t>(m));
       n += counts[s][m];
       if (n > 0xffffffffu) throw std::invalid_argument("sample_gmms: more than 2^32 - 1 samples");
