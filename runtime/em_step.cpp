@@ -2,9 +2,13 @@
 #include "runtime/em_step.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_group.h>
 
 #include "fallback/em_step.h"
 
@@ -125,6 +129,85 @@ void EmCpuWindows::step(std::uint32_t w, std::span<const float> constants, EmSta
   const fallback::EmStepArgs args{batch_.x.data(), batch_.y.data(), batch_.z.data(), batch_.windows.data(), constants.data(),
                                   nullptr, 0, out.component.data(), out.log_likelihood.data()};
   fallback::em_step_window(args, w, scratch, parallel_chunks);
+}
+
+namespace {
+
+/// em_fit's CPU body: one task per window from a queue, largest windows first, taken by one worker
+/// per thread of the budget; which thread runs a window changes nothing in its result.
+void em_fit_cpu_tasks(Runtime& runtime, const EmBatch& batch, std::vector<std::uint32_t>& active, int max_iter,
+                      std::span<const float> constants, const EmWindowSteps& steps) {
+  const EmCpuWindows cpu(batch);
+  EmStatistics stats;
+  cpu.prepare(stats);
+  std::stable_sort(active.begin(), active.end(), [&](std::uint32_t a, std::uint32_t b) {
+    const auto& wa = batch.windows[a];
+    const auto& wb = batch.windows[b];
+    return std::uint64_t{wa.point_count} * wa.component_count > std::uint64_t{wb.point_count} * wb.component_count;
+  });
+  std::atomic<std::size_t> next{0};
+  // While windows wait in the queue every thread has its own and runs its point chunks itself; once
+  // the queue is empty, idle threads share the remaining windows' chunks (nested parallel_for).
+  auto run_window = [&](std::uint32_t w) {
+    steps.initialise(w);
+    std::vector<double> scratch(cpu.scratch_size(w));
+    for (int it = 1; it <= max_iter; ++it) {
+      steps.prepare(w);
+      cpu.step(w, constants, stats, scratch, next.load(std::memory_order_relaxed) >= active.size());
+      if (!steps.m_step(w, it, stats)) break;
+    }
+  };
+  auto worker = [&] {
+    for (std::size_t i = next.fetch_add(1); i < active.size(); i = next.fetch_add(1)) run_window(active[i]);
+  };
+  // One "em_step" profile sample per fit (initialisations and host M-steps included).
+  ScopedTimer step_timer(&runtime.profiler(), "em_step");
+  runtime.threads().run([&] {
+    tbb::task_group workers;
+    for (int t = 0; t < runtime.threads().threads(); ++t) workers.run(worker);
+    workers.wait();
+  });
+}
+
+/// em_fit's batched body: every window initialised in parallel, then one em_step launch per
+/// iteration for the windows still running.
+void em_fit_batched(Runtime& runtime, const EmBatch& batch, std::vector<std::uint32_t>& active, int max_iter,
+                    std::span<const float> constants, const EmWindowSteps& steps) {
+  {
+    ScopedTimer timer(&runtime.profiler(), "fit.init");
+    runtime.threads().run(
+        [&] { tbb::parallel_for(std::size_t{0}, active.size(), [&](std::size_t i) { steps.initialise(active[i]); }); });
+  }
+  ScopedTimer em_timer(&runtime.profiler(), "fit.em");
+  EmStatistics stats;
+  for (int it = 1; it <= max_iter && !active.empty(); ++it) {
+    for (const std::uint32_t w : active) steps.prepare(w);
+    em_step(runtime, batch, constants, active, stats);
+    std::vector<std::uint32_t> still;
+    for (const std::uint32_t w : active)
+      if (steps.m_step(w, it, stats)) still.push_back(w);
+    active.swap(still);
+  }
+}
+
+}  // namespace
+
+void em_fit(Runtime& runtime, const EmBatch& batch, std::span<const std::uint32_t> windows, int max_iter,
+            std::span<const float> constants, const EmWindowSteps& steps) {
+  validate_em_batch(batch);
+  std::vector<std::uint32_t> active(windows.begin(), windows.end());
+  std::vector<char> seen(batch.windows.size(), 0);
+  for (const std::uint32_t w : active) {
+    if (w >= batch.windows.size() || batch.windows[w].point_count == 0)
+      throw std::invalid_argument("em_fit: window " + std::to_string(w) + " does not exist or has no points");
+    if (seen[w]++) throw std::invalid_argument("em_fit: window " + std::to_string(w) + " listed twice");
+  }
+  if (runtime.backend() == BackendKind::Cpu) {
+    ScopedTimer em_timer(&runtime.profiler(), "fit.em");
+    em_fit_cpu_tasks(runtime, batch, active, max_iter, constants, steps);
+  } else {
+    em_fit_batched(runtime, batch, active, max_iter, constants, steps);
+  }
 }
 
 }  // namespace gmmx::rt

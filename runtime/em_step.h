@@ -17,10 +17,11 @@
 // reduced in double in a fixed order, so results do not depend on the thread count or work-group
 // scheduling (deterministic on each backend).
 //
-// On the CPU, EmCpuWindows runs the same computation one window at a time, so a caller can run each
-// window's EM loop as one task (pipeline/mapping/em_fit.cpp does); its statistics are bit-identical.
+// em_fit runs the EM loop of a batch to convergence with the caller's host steps: on the CPU each
+// window's loop is one task (EmCpuWindows: the same computation one window at a time, bit-identical).
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <vector>
@@ -66,10 +67,33 @@ void validate_em_batch(const EmBatch& batch);
 void em_step(Runtime& runtime, const EmBatch& batch, std::span<const float> constants,
              std::span<const std::uint32_t> active, EmStatistics& out);
 
-/// The CPU fallback of em_step one window at a time, for callers that run each window's whole EM
-/// loop as one parallel task (fit_windows on the CPU backend: no batch-wide barrier per
-/// iteration, and windows that converge early free their thread for the others). The statistics
-/// are bit-identical to em_step's on the CPU (same chunks, arithmetic and reduction order).
+/// The host side of each window's EM, supplied by the caller (pipeline/mapping/em_fit.cpp). Each
+/// call concerns one window; calls for different windows may run concurrently.
+struct EmWindowSteps {
+  /// Sets window w's initial parameters (before its first iteration).
+  std::function<void(std::uint32_t w)> initialise;
+  /// Writes window w's kernel constants into the array em_fit was given.
+  std::function<void(std::uint32_t w)> prepare;
+  /// The M-step of window w after iteration `iteration` (from 1) from its statistics; false once
+  /// the window has converged.
+  std::function<bool(std::uint32_t w, int iteration, const EmStatistics& stats)> m_step;
+};
+
+/// Fits the listed windows of the batch (each at most once, with points) to convergence: for each,
+/// initialise, then up to max_iter times prepare, E-step and statistics (em_step), m_step, until
+/// m_step returns false. constants is the array prepare writes (batch.component_count() *
+/// GMMX_EM_CONST_STRIDE floats). The statistics are the same on every schedule:
+/// - CPU: each window's initialisation and whole EM loop is one task (EmCpuWindows), largest
+///   windows first from a shared queue, so there is no barrier per iteration and a converged
+///   window frees its thread at once;
+/// - OpenCL: the windows are initialised in parallel, then one em_step launch per iteration
+///   covers every window still running.
+void em_fit(Runtime& runtime, const EmBatch& batch, std::span<const std::uint32_t> windows, int max_iter,
+            std::span<const float> constants, const EmWindowSteps& steps);
+
+/// The CPU fallback of em_step one window at a time, for running each window's whole EM loop as one
+/// parallel task (em_fit on the CPU backend). The statistics are bit-identical to em_step's on the
+/// CPU (same chunks, arithmetic and reduction order).
 class EmCpuWindows {
  public:
   /// Validates the batch (validate_em_batch); the batch must outlive this object.

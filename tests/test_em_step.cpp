@@ -212,6 +212,52 @@ TEST_P(EmStepParity, InactiveWindowsAreLeftAlone) {
   EXPECT_EQ(st.component[w1], -7.0);
 }
 
+TEST_P(EmStepParity, EmFitRunsEachWindowsStepsUntilItsMStepStops) {
+  // Constants fixed (prepare writes nothing), so every iteration of a window must see the
+  // statistics of one batched em_step launch; window w's M-step stops it after w + 1 iterations.
+  rt::Runtime runtime(GetParam().options);
+  const auto ws = test_windows(Eigen::Vector3d(2, -3, 1));
+  const Built b = build(ws);
+  const std::vector<std::uint32_t> all = {0, 1, 2, 3, 4};
+  rt::EmStatistics expected;
+  rt::em_step(runtime, b.batch, b.constants, all, expected);
+  constexpr int kMaxIter = 3;
+  std::vector<int> initialised(ws.size(), 0), prepared(ws.size(), 0), m_steps(ws.size(), 0);
+  std::vector<std::vector<double>> seen_stats(ws.size());
+  std::vector<double> seen_ll(ws.size(), 0.0);
+  const rt::EmWindowSteps steps{
+      [&](std::uint32_t w) { ++initialised[w]; },
+      [&](std::uint32_t w) { ++prepared[w]; },
+      [&](std::uint32_t w, int it, const rt::EmStatistics& st) {
+        EXPECT_EQ(it, ++m_steps[w]) << "window " << w;
+        const auto& win = b.batch.windows[w];
+        const auto first = st.component.begin() + std::ptrdiff_t{win.component_offset} * GMMX_EM_STAT_STRIDE;
+        std::vector<double> mine(first, first + std::ptrdiff_t{win.component_count} * GMMX_EM_STAT_STRIDE);
+        if (it > 1) {
+          EXPECT_EQ(mine, seen_stats[w]) << "window " << w << " iteration " << it;
+        }
+        seen_stats[w] = std::move(mine);
+        seen_ll[w] = st.log_likelihood[w];
+        return it < static_cast<int>(w) + 1;
+      }};
+  const std::vector<std::uint32_t> order = {3, 0, 4, 1, 2};
+  rt::em_fit(runtime, b.batch, order, kMaxIter, b.constants, steps);
+  for (std::size_t w = 0; w < ws.size(); ++w) {
+    EXPECT_EQ(initialised[w], 1) << "window " << w;
+    EXPECT_EQ(m_steps[w], std::min<int>(static_cast<int>(w) + 1, kMaxIter)) << "window " << w;
+    EXPECT_EQ(prepared[w], m_steps[w]) << "window " << w;
+    const auto& win = b.batch.windows[w];
+    const auto first = expected.component.begin() + std::ptrdiff_t{win.component_offset} * GMMX_EM_STAT_STRIDE;
+    const std::vector<double> batched(first, first + std::ptrdiff_t{win.component_count} * GMMX_EM_STAT_STRIDE);
+    EXPECT_EQ(seen_stats[w], batched) << "window " << w;
+    EXPECT_EQ(seen_ll[w], expected.log_likelihood[w]) << "window " << w;
+  }
+  const std::vector<std::uint32_t> twice = {1, 1};
+  EXPECT_THROW(rt::em_fit(runtime, b.batch, twice, kMaxIter, b.constants, steps), std::invalid_argument);
+  const std::vector<std::uint32_t> missing = {5};
+  EXPECT_THROW(rt::em_fit(runtime, b.batch, missing, kMaxIter, b.constants, steps), std::invalid_argument);
+}
+
 TEST_P(EmStepParity, FitMatchesReferenceEmForSameInitAndIterations) {
   rt::Runtime runtime(GetParam().options);
   const auto ws = test_windows(Eigen::Vector3d(3, 4, -1));
@@ -281,7 +327,7 @@ TEST(EmStepCpu, DeterministicWhateverTheThreadCount) {
 }
 
 TEST(EmStepCpu, PerWindowStepIsBitIdenticalToTheBatchedLaunchWithOrWithoutNestedChunks) {
-  // fit_windows on the CPU runs each window's EM loop as one task through rt::EmCpuWindows.
+  // rt::em_fit on the CPU runs each window's EM loop as one task through rt::EmCpuWindows.
   const auto ws = test_windows(Eigen::Vector3d(1, 1, 1));
   const Built b = build(ws);
   const std::vector<std::uint32_t> active = {0, 1, 2, 3, 4};
@@ -301,7 +347,7 @@ TEST(EmStepCpu, PerWindowStepIsBitIdenticalToTheBatchedLaunchWithOrWithoutNested
   });
   EXPECT_EQ(per_window.component, batched.component);
   EXPECT_EQ(per_window.log_likelihood, batched.log_likelihood);
-  // The chunks on the calling thread (fit_windows while windows wait in its queue): the same.
+  // The chunks on the calling thread (em_fit while windows wait in its queue): the same.
   rt::EmStatistics serial;
   cpu.prepare(serial);
   r.threads().run([&] {
