@@ -11,9 +11,9 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <Random123/philox.h>
 #include <tbb/parallel_for.h>
 
+#include "pipeline/random.h"
 #include "runtime/em_step.h"
 
 namespace gmmx::mapping {
@@ -25,13 +25,9 @@ constexpr double kNkEpsilon = 10.0 * std::numeric_limits<double>::epsilon();
 
 /// Uniform double in [0, 1) from Philox4x32-10: key = seed, counter = (stream, draw).
 double philox_uniform(std::uint64_t seed, std::uint64_t stream, std::uint64_t draw) {
-  r123::Philox4x32 gen;
-  const r123::Philox4x32::ctr_type ctr = {{static_cast<std::uint32_t>(stream), static_cast<std::uint32_t>(stream >> 32),
-                                           static_cast<std::uint32_t>(draw), static_cast<std::uint32_t>(draw >> 32)}};
-  const r123::Philox4x32::key_type key = {{static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
-  const auto out = gen(ctr, key);
-  const std::uint64_t bits = (static_cast<std::uint64_t>(out[0]) << 21) ^ (static_cast<std::uint64_t>(out[1]) >> 11);
-  return static_cast<double>(bits & ((std::uint64_t{1} << 53) - 1)) * 0x1.0p-53;
+  const auto r = random::philox(static_cast<std::uint32_t>(stream), static_cast<std::uint32_t>(stream >> 32),
+                                static_cast<std::uint32_t>(draw), static_cast<std::uint32_t>(draw >> 32), seed);
+  return random::uniform53(r[0], r[1]);
 }
 
 /// (double)(float)x. The float goes through a volatile: GCC 12.2's SLP vectoriser folds

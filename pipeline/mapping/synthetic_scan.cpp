@@ -6,7 +6,7 @@
 #include <stdexcept>
 #include <vector>
 
-#include <Random123/philox.h>
+#include "pipeline/random.h"
 
 namespace gmmx::mapping {
 namespace {
@@ -61,13 +61,8 @@ double cylinder_entry(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const 
 
 /// Standard normal from Philox (Box-Muller on two 32-bit uniforms in (0, 1]).
 double normal(std::uint64_t seed, std::uint64_t index) {
-  r123::Philox4x32 gen;
-  const r123::Philox4x32::ctr_type ctr = {{static_cast<std::uint32_t>(index), static_cast<std::uint32_t>(index >> 32), 0x5ca9u, 0u}};
-  const r123::Philox4x32::key_type key = {{static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
-  const auto r = gen(ctr, key);
-  const double u1 = (static_cast<double>(r[0]) + 1.0) * 0x1.0p-32;
-  const double u2 = static_cast<double>(r[1]) * 0x1.0p-32;
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+  const auto r = random::philox(static_cast<std::uint32_t>(index), static_cast<std::uint32_t>(index >> 32), 0x5ca9u, 0u, seed);
+  return random::box_muller(random::uniform32_nonzero(r[0]), random::uniform32(r[1]))[0];
 }
 
 }  // namespace

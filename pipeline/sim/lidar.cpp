@@ -1,8 +1,7 @@
 #include "pipeline/sim/lidar.h"
 
-#include <Random123/philox.h>
-
 #include "pipeline/io/input_limits.h"
+#include "pipeline/random.h"
 
 #include <algorithm>
 #include <array>
@@ -64,16 +63,9 @@ namespace {
 /// Two independent N(0, 1) draws for ray pair `pair` of frame `sequence`: Philox4x32-10 keyed by the
 /// seed, counter (pair, sequence, "LIDR"), Box-Muller (u1 in (0, 1], u2 in [0, 1)).
 std::array<float, 2> normal_pair(std::uint64_t seed, std::uint64_t sequence, std::uint32_t pair) {
-  r123::Philox4x32 g;
-  const r123::Philox4x32::ctr_type c = {{pair, static_cast<std::uint32_t>(sequence),
-                                         static_cast<std::uint32_t>(sequence >> 32), 0x4c494452u /* "LIDR" */}};
-  const r123::Philox4x32::key_type k = {{static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
-  const auto r = g(c, k);
-  const float u1 = static_cast<float>((static_cast<double>(r[0]) + 1.0) * (1.0 / 4294967296.0));
-  const float u2 = static_cast<float>(static_cast<double>(r[1]) * (1.0 / 4294967296.0));
-  const float rad = std::sqrt(-2.0f * std::log(u1));
-  const float th = 6.2831853f * u2;
-  return {rad * std::cos(th), rad * std::sin(th)};
+  const auto r = random::philox(pair, static_cast<std::uint32_t>(sequence), static_cast<std::uint32_t>(sequence >> 32),
+                                0x4c494452u /* "LIDR" */, seed);
+  return random::box_muller(static_cast<float>(random::uniform32_nonzero(r[0])), static_cast<float>(random::uniform32(r[1])));
 }
 }  // namespace
 

@@ -1,7 +1,5 @@
 #include "pipeline/sim/procedural_cave.h"
 
-#include <Random123/philox.h>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -9,28 +7,15 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "pipeline/random.h"
 #include "pipeline/sim/ray_caster.h"
 
 namespace gmmx::sim {
 namespace {
 
-/// A counter-based stream of uniform numbers: draw n of stream s is Philox(seed; s, n).
-class Stream {
- public:
-  Stream(std::uint64_t seed, std::uint32_t stream) : seed_(seed), stream_(stream) {}
-  double uniform() {  // [0, 1)
-    r123::Philox4x32 g;
-    const r123::Philox4x32::ctr_type c = {{stream_, counter_++, 0x43415645u /* "CAVE" */, 0}};
-    const r123::Philox4x32::key_type k = {{static_cast<std::uint32_t>(seed_), static_cast<std::uint32_t>(seed_ >> 32)}};
-    const auto r = g(c, k);
-    return static_cast<double>(r[0] >> 8) * (1.0 / 16777216.0);
-  }
-  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
-
- private:
-  std::uint64_t seed_;
-  std::uint32_t stream_;
-  std::uint32_t counter_ = 0;
+/// The cave's uniform numbers: draw n of stream s is Philox(seed; s, n, "CAVE").
+struct Stream : random::UniformStream {
+  Stream(std::uint64_t seed, std::uint32_t stream) : UniformStream(seed, stream, 0x43415645u /* "CAVE" */) {}
 };
 
 /// Smooth 3-D value noise in [-1, 1]: Philox values at lattice points, smoothstep trilinear.
@@ -55,12 +40,10 @@ class ValueNoise {
 
  private:
   float lattice(int i, int j, int k) const {
-    r123::Philox4x32 g;
-    const r123::Philox4x32::ctr_type c = {{static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(j),
-                                           static_cast<std::uint32_t>(k), octave_}};
-    const r123::Philox4x32::key_type key = {{static_cast<std::uint32_t>(seed_) ^ 0x9e3779b9u,
-                                             static_cast<std::uint32_t>(seed_ >> 32)}};
-    return static_cast<float>(static_cast<double>(g(c, key)[0]) * (2.0 / 4294967296.0) - 1.0);
+    const std::uint64_t key = seed_ ^ 0x9e3779b9u;  // the low word flipped: lattice values apart from Stream's
+    const auto r = random::philox(static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(j),
+                                  static_cast<std::uint32_t>(k), octave_, key);
+    return static_cast<float>(2.0 * random::uniform32(r[0]) - 1.0);
   }
   std::uint64_t seed_;
   std::uint32_t octave_;

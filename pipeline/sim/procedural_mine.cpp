@@ -1,7 +1,5 @@
 #include "pipeline/sim/procedural_mine.h"
 
-#include <Random123/philox.h>
-
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -10,6 +8,7 @@
 #include <stdexcept>
 #include <tuple>
 
+#include "pipeline/random.h"
 #include "pipeline/sim/ray_caster.h"
 
 namespace gmmx::sim {
@@ -18,23 +17,8 @@ namespace {
 // ----------------------------------------------------------------------------------------------
 // Random numbers: draw n of stream s is Philox(seed; s, n, "MINE").
 
-class Rng {
- public:
-  Rng(std::uint64_t seed, std::uint32_t stream) : seed_(seed), stream_(stream) {}
-  double uniform() {  // [0, 1)
-    r123::Philox4x32 g;
-    const r123::Philox4x32::ctr_type c = {{stream_, counter_++, 0x4d494e45u /* "MINE" */, 0}};
-    const r123::Philox4x32::key_type k = {{static_cast<std::uint32_t>(seed_), static_cast<std::uint32_t>(seed_ >> 32)}};
-    return static_cast<double>(g(c, k)[0] >> 8) * (1.0 / 16777216.0);
-  }
-  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
-  /// Uniform integer in [lo, hi].
-  int integer(int lo, int hi) { return std::min(hi, lo + static_cast<int>(uniform() * double(hi - lo + 1))); }
-
- private:
-  std::uint64_t seed_;
-  std::uint32_t stream_;
-  std::uint32_t counter_ = 0;
+struct Rng : random::UniformStream {
+  Rng(std::uint64_t seed, std::uint32_t stream) : UniformStream(seed, stream, 0x4d494e45u /* "MINE" */) {}
 };
 
 // ----------------------------------------------------------------------------------------------
