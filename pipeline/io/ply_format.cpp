@@ -214,29 +214,15 @@ int Header::find(std::string_view n) const {
 
 Header parse_header(std::string_view data, const std::string& file) {
   Header h;
-  std::size_t pos = 0;
-  std::size_t line_no = 0;
+  LineReader lines(data);
   bool have_format = false;
   bool ended = false;
-  auto next_line = [&](std::string_view* line) {
-    if (pos >= data.size()) return false;
-    const std::size_t nl = data.find('\n', pos);
-    if (nl == std::string_view::npos) {
-      *line = data.substr(pos);
-      pos = data.size();
-    } else {
-      *line = data.substr(pos, nl - pos);
-      pos = nl + 1;
-    }
-    ++line_no;
-    return true;
-  };
   std::string_view line;
-  if (!next_line(&line) || split_fields(line).size() != 1 || split_fields(line)[0] != "ply")
+  if (!lines.next(&line) || split_fields(line).size() != 1 || split_fields(line)[0] != "ply")
     fail(file, "not a PLY file (the first line must be 'ply')");
-  while (next_line(&line)) {
+  while (lines.next(&line)) {
     const auto tok = split_fields(line);
-    const std::string where = "header line " + std::to_string(line_no) + ": ";
+    const std::string where = "header line " + std::to_string(lines.line_no()) + ": ";
     if (tok.empty()) continue;
     if (tok[0] == "comment" || tok[0] == "obj_info") continue;
     if (tok[0] == "end_header") {
@@ -283,14 +269,14 @@ Header parse_header(std::string_view data, const std::string& file) {
   if (!ended) fail(file, "header has no end_header line (file truncated?)");
   if (!have_format) fail(file, "header has no format line");
   // Declared rows against the body's size (the last ascii value may end without a separator).
-  std::size_t body = data.size() - pos + (h.format == Format::Ascii ? 1 : 0);
+  std::size_t body = data.size() - lines.pos() + (h.format == Format::Ascii ? 1 : 0);
   for (const auto& e : h.elements) {
     if (e.count > 0 && e.properties.empty()) fail(file, "element " + e.name + " has rows but no properties");
     const std::size_t row_bytes = min_row_bytes(e, h.format);
     check_count(e.count, body, row_bytes, 0, nullptr, file, "rows of element " + e.name);
     body -= e.count * row_bytes;
   }
-  h.body_offset = pos;
+  h.body_offset = lines.pos();
   return h;
 }
 

@@ -44,32 +44,6 @@ bool parse_size(std::string_view s, std::size_t* v) {
   return r.ec == std::errc() && r.ptr == s.data() + s.size() && !s.empty();
 }
 
-/// Splits data into lines (without '\n'), keeping track of the byte offset after each line.
-class LineReader {
- public:
-  explicit LineReader(std::string_view data) : data_(data) {}
-  bool next(std::string_view* line) {
-    if (pos_ >= data_.size()) return false;
-    const std::size_t nl = data_.find('\n', pos_);
-    if (nl == std::string_view::npos) {
-      *line = data_.substr(pos_);
-      pos_ = data_.size();
-    } else {
-      *line = data_.substr(pos_, nl - pos_);
-      pos_ = nl + 1;
-    }
-    ++line_no_;
-    return true;
-  }
-  std::size_t pos() const { return pos_; }
-  std::size_t line_no() const { return line_no_; }
-
- private:
-  std::string_view data_;
-  std::size_t pos_ = 0;
-  std::size_t line_no_ = 0;
-};
-
 void append_float(std::string* out, float v) {
   char buf[64];
   const auto r = std::to_chars(buf, buf + sizeof(buf), v);  // shortest representation that round-trips
@@ -496,9 +470,7 @@ PointCloud read_xyz(const std::string& data, const std::string& file) {
   std::string_view line;
   std::vector<float> xyz;
   while (lines.next(&line)) {
-    const std::size_t hash = line.find('#');
-    if (hash != std::string_view::npos) line = line.substr(0, hash);
-    const auto tok = split_fields(line, /*commas=*/true);
+    const auto tok = split_fields(strip_comment(line), /*commas=*/true);
     if (tok.empty()) continue;
     if (tok.size() < 3)
       fail(file, "line " + std::to_string(lines.line_no()) + ": expected at least 3 numbers (x y z), found " +

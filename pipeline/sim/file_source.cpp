@@ -31,17 +31,11 @@ void check_translation(const Pose& T, const std::string& name, const std::string
 /// Calls fn(line_no, fields) for every non-blank, non-comment line.
 template <class F>
 void for_each_line(const std::string& data, F&& fn) {
-  std::size_t pos = 0, line_no = 0;
-  while (pos < data.size()) {
-    std::size_t nl = data.find('\n', pos);
-    if (nl == std::string::npos) nl = data.size();
-    std::string_view line(data.data() + pos, nl - pos);
-    pos = nl + 1;
-    ++line_no;
-    const std::size_t hash = line.find('#');
-    if (hash != std::string_view::npos) line = line.substr(0, hash);
-    const auto tok = io::split_fields(line, /*commas=*/true);
-    if (!tok.empty()) fn(line_no, tok);
+  io::LineReader lines(data);
+  std::string_view line;
+  while (lines.next(&line)) {
+    const auto tok = io::split_fields(io::strip_comment(line), /*commas=*/true);
+    if (!tok.empty()) fn(lines.line_no(), tok);
   }
 }
 
@@ -174,14 +168,11 @@ std::vector<std::string> list_scans(const std::string& dir_or_list) {
   }
   const std::string data = io::read_file_bytes(dir_or_list);
   const fs::path base = fs::path(dir_or_list).parent_path();
-  std::size_t pos = 0, line_no = 0;
-  while (pos < data.size()) {
-    std::size_t nl = data.find('\n', pos);
-    if (nl == std::string::npos) nl = data.size();
-    std::string line = data.substr(pos, nl - pos);
-    pos = nl + 1;
-    ++line_no;
-    if (const auto hash = line.find('#'); hash != std::string::npos) line.resize(hash);
+  io::LineReader lines(data);
+  std::string_view text;
+  while (lines.next(&text)) {
+    const std::size_t line_no = lines.line_no();
+    std::string line(io::strip_comment(text));
     while (!line.empty() && std::isspace(static_cast<unsigned char>(line.back()))) line.pop_back();
     std::size_t s = 0;
     while (s < line.size() && std::isspace(static_cast<unsigned char>(line[s]))) ++s;

@@ -176,19 +176,13 @@ TriangleMesh box_mesh(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi) {
 
 TriangleMesh parse_obj(const std::string& data, const std::string& name) {
   Builder b(name);
-  std::size_t pos = 0, line_no = 0;
   std::vector<std::uint32_t> corners;
-  while (pos < data.size()) {
-    std::size_t nl = data.find('\n', pos);
-    if (nl == std::string::npos) nl = data.size();
-    std::string_view line(data.data() + pos, nl - pos);
-    pos = nl + 1;
-    ++line_no;
-    const std::size_t hash = line.find('#');
-    if (hash != std::string_view::npos) line = line.substr(0, hash);
-    const auto tok = io::split_fields(line);
+  io::LineReader lines(data);
+  std::string_view line;
+  while (lines.next(&line)) {
+    const auto tok = io::split_fields(io::strip_comment(line));
     if (tok.empty()) continue;
-    const std::string where = "line " + std::to_string(line_no) + ": ";
+    const std::string where = "line " + std::to_string(lines.line_no()) + ": ";
     if (tok[0] == "v") {
       if (tok.size() < 4 || tok.size() > 7)  // x y z [w] or x y z r g b (vertex colours)
         fail(name, where + "a vertex needs 3 coordinates ('v x y z')");
