@@ -107,6 +107,23 @@ INSTANTIATE_TEST_SUITE_P(
                       RoundTripCase{"kitti", ".bin"}),
     [](const ::testing::TestParamInfo<RoundTripCase>& param_info) { return param_info.param.name; });
 
+TEST(PointCloudIo, EncodingNamesParseAndPrintAsInTheHeaders) {
+  EXPECT_EQ(parse_pcd_encoding("ascii"), PcdEncoding::Ascii);
+  EXPECT_EQ(parse_pcd_encoding("binary"), PcdEncoding::Binary);
+  EXPECT_EQ(parse_pcd_encoding("binary_compressed"), PcdEncoding::BinaryCompressed);
+  EXPECT_THROW(parse_pcd_encoding("Binary"), std::invalid_argument);
+  EXPECT_THROW(parse_pcd_encoding(""), std::invalid_argument);
+  for (const PlyEncoding e : {PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian, PlyEncoding::BinaryBigEndian}) {
+    PointCloud c;
+    c.points = Points::Random(3, 4);
+    const std::string path = ::testing::TempDir() + "/enc_" + std::string(to_string(e)) + ".ply";
+    write_point_cloud(path, c, PcdEncoding::Binary, e);
+    const std::string bytes = read_file_bytes(path);
+    EXPECT_NE(bytes.find("\nformat " + std::string(to_string(e)) + " 1.0\n"), std::string::npos) << to_string(e);
+    EXPECT_EQ(read_point_cloud(path).points, c.points) << to_string(e);
+  }
+}
+
 TEST(PointCloudIo, FormatFromPath) {
   EXPECT_EQ(format_from_path("a/b.PCD"), CloudFormat::Pcd);
   EXPECT_EQ(format_from_path("x.ply"), CloudFormat::Ply);

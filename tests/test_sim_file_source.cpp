@@ -58,6 +58,14 @@ io::PointCloud cloud(int n, float offset) {
   return c;
 }
 
+TEST(Poses, FormatNamesParse) {
+  EXPECT_EQ(parse_pose_format("auto"), PoseFormat::Auto);
+  EXPECT_EQ(parse_pose_format("kitti"), PoseFormat::Kitti);
+  EXPECT_EQ(parse_pose_format("tum"), PoseFormat::Tum);
+  EXPECT_THROW(parse_pose_format("KITTI"), std::invalid_argument);
+  EXPECT_THROW(parse_pose_format("euroc"), std::invalid_argument);
+}
+
 TEST(Poses, KittiAndTumRoundTrip) {
   const std::string d = test::temp_dir("poses_rt");
   const auto poses = some_poses(5);

@@ -439,8 +439,7 @@ std::string write_ply(const PointCloud& cloud, PlyEncoding enc) {
   const std::size_t n = static_cast<std::size_t>(cloud.points.cols());
   const bool wi = !cloud.intensity.empty();
   std::string out = "ply\nformat ";
-  out += enc == PlyEncoding::Ascii ? "ascii" : enc == PlyEncoding::BinaryLittleEndian ? "binary_little_endian"
-                                                                                      : "binary_big_endian";
+  out += to_string(enc);
   out += " 1.0\ncomment written by gmmx\nelement vertex " + std::to_string(n) +
          "\nproperty float x\nproperty float y\nproperty float z\n";
   if (wi) out += "property float intensity\n";
@@ -585,6 +584,22 @@ std::string bz2_compress(const std::string& in, const std::string& file) {
 }
 
 }  // namespace
+
+PcdEncoding parse_pcd_encoding(std::string_view text) {
+  if (text == "ascii") return PcdEncoding::Ascii;
+  if (text == "binary") return PcdEncoding::Binary;
+  if (text == "binary_compressed") return PcdEncoding::BinaryCompressed;
+  throw std::invalid_argument("PCD encoding must be ascii, binary or binary_compressed, got '" + printable(text) + "'");
+}
+
+std::string_view to_string(PlyEncoding e) {
+  switch (e) {
+    case PlyEncoding::Ascii: return "ascii";
+    case PlyEncoding::BinaryLittleEndian: return "binary_little_endian";
+    case PlyEncoding::BinaryBigEndian: return "binary_big_endian";
+  }
+  return "binary_little_endian";
+}
 
 bool is_bzip2_path(const std::string& path) { return ends_with(lower(path), ".bz2"); }
 

@@ -17,6 +17,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "pipeline/io/input_limits.h"
@@ -47,6 +48,11 @@ PointCloud parse_point_cloud(const std::string& data, CloudFormat format, const 
 
 enum class PcdEncoding { Ascii, Binary, BinaryCompressed };
 enum class PlyEncoding { Ascii, BinaryLittleEndian, BinaryBigEndian };
+
+/// "ascii", "binary" or "binary_compressed" (PCD's DATA names); throws std::invalid_argument otherwise.
+PcdEncoding parse_pcd_encoding(std::string_view text);
+/// PLY's format names: "ascii", "binary_little_endian", "binary_big_endian".
+std::string_view to_string(PlyEncoding e);
 
 /// Writes by extension; PCD and PLY take the encoding, XYZ is text and .bin is KITTI float32 x4
 /// (intensity 0 where the cloud has none). XYZ stores x y z only. "NAME.EXT.bz2" writes NAME.EXT's

@@ -50,6 +50,13 @@ bool has_cloud_extension(const fs::path& p) {
 
 }  // namespace
 
+PoseFormat parse_pose_format(std::string_view text) {
+  if (text == "auto") return PoseFormat::Auto;
+  if (text == "kitti") return PoseFormat::Kitti;
+  if (text == "tum") return PoseFormat::Tum;
+  throw std::invalid_argument("pose format must be auto, kitti or tum, got '" + io::printable(text) + "'");
+}
+
 std::vector<StampedPose> parse_poses(const std::string& data, const std::string& name, const PoseFileOptions& opt) {
   if (!(opt.rate_hz > 0.0) || !(opt.rotation_tolerance > 0.0))
     throw std::invalid_argument("PoseFileOptions: rate_hz and rotation_tolerance must be positive");

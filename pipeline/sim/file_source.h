@@ -17,6 +17,7 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "pipeline/io/point_cloud_io.h"
@@ -25,6 +26,8 @@
 namespace gmmx::sim {
 
 enum class PoseFormat { Auto, Kitti, Tum };
+/// "auto", "kitti" or "tum"; throws std::invalid_argument otherwise.
+PoseFormat parse_pose_format(std::string_view text);
 
 struct StampedPose {
   double t_s = 0.0;

@@ -319,8 +319,7 @@ void write_obj(const std::string& path, const TriangleMesh& mesh) {
 void write_ply_mesh(const std::string& path, const TriangleMesh& mesh, io::PlyEncoding enc) {
   mesh.validate(path);
   std::string out = "ply\nformat ";
-  out += enc == io::PlyEncoding::Ascii ? "ascii" : enc == io::PlyEncoding::BinaryLittleEndian ? "binary_little_endian"
-                                                                                              : "binary_big_endian";
+  out += io::to_string(enc);
   out += " 1.0\ncomment written by gmmx\nelement vertex " + std::to_string(mesh.num_vertices()) +
          "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
          std::to_string(mesh.num_triangles()) + "\nproperty list uchar uint vertex_indices\nend_header\n";

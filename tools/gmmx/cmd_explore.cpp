@@ -20,27 +20,6 @@
 namespace gmmx::cli {
 namespace {
 
-std::vector<double> parse_numbers(const std::string& text, std::size_t count, const char* what) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    double v = 0.0;
-    try {
-      v = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != item.size() || !std::isfinite(v))
-      throw std::invalid_argument(std::string(what) + ": '" + item + "' is not a finite number");
-    out.push_back(v);
-  }
-  if (out.size() != count)
-    throw std::invalid_argument(std::string(what) + ": expected " + std::to_string(count) + " comma-separated numbers");
-  return out;
-}
-
 std::string human_bytes(double b) {
   char buf[32];
   if (b >= 1e9)

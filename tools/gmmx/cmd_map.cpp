@@ -54,9 +54,7 @@ std::unique_ptr<sim::Source> open_source(const MapArgs& a) {
   if (!a.scans.empty()) {
     if (a.poses.empty()) throw std::invalid_argument("--scans needs --poses FILE (KITTI or TUM poses, one per scan)");
     sim::PoseFileOptions po;
-    po.format = a.pose_format == "kitti" ? sim::PoseFormat::Kitti
-                : a.pose_format == "tum" ? sim::PoseFormat::Tum
-                                         : sim::PoseFormat::Auto;
+    po.format = sim::parse_pose_format(a.pose_format);
     po.rate_hz = a.rate_hz;
     po.times_path = a.times;
     return std::make_unique<sim::FileSource>(a.scans, a.poses, po);

@@ -71,10 +71,7 @@ const Command kSim{
         io::PointCloud cloud;
         cloud.points = a->world_frame ? Points((T_W_S.cast<float>() * f.points.colwise().homogeneous()).eval())
                                       : f.points;
-        const auto enc = a->pcd_encoding == "ascii"    ? io::PcdEncoding::Ascii
-                         : a->pcd_encoding == "binary" ? io::PcdEncoding::Binary
-                                                       : io::PcdEncoding::BinaryCompressed;
-        io::write_point_cloud(a->out, cloud, enc);
+        io::write_point_cloud(a->out, cloud, io::parse_pcd_encoding(a->pcd_encoding));
         float r_min = std::numeric_limits<float>::infinity(), r_max = 0.0f;
         for (Eigen::Index i = 0; i < f.points.cols(); ++i) {
           const float r = f.points.col(i).norm();
