@@ -8,7 +8,9 @@
 
 namespace gmmx::rt::detail {
 
-void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float> out) {
+/// Draws the batch into a device buffer (3 floats per sample) without reading it back: enqueued on
+/// the context's in-order queue, so later commands on it see the samples.
+cl::Buffer gmm_sample_buffer(ClContext& ctx, const SampleBatch& batch) {
   const std::size_t M = batch.component_count();
   const std::size_t N = batch.sample_count();
   std::vector<cl_uint> keys(2 * M);
@@ -21,15 +23,16 @@ void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float
     cl::Buffer factors(c, CL_MEM_READ_ONLY, std::max<std::size_t>(16, batch.factors.size() * sizeof(float)));
     cl::Buffer kbuf(c, CL_MEM_READ_ONLY, std::max<std::size_t>(16, keys.size() * sizeof(cl_uint)));
     cl::Buffer offsets(c, CL_MEM_READ_ONLY, batch.offsets.size() * sizeof(cl_uint));
-    cl::Buffer result(c, CL_MEM_WRITE_ONLY, 3 * N * sizeof(float));
+    cl::Buffer result(c, CL_MEM_READ_WRITE, std::max<std::size_t>(16, 3 * N * sizeof(float)));
     cl::Kernel k = ctx.kernel("gmm_sample.cl", "gmm_sample");
     auto lock = ctx.lock();
     const auto& q = ctx.queue();
+    // Blocking writes: the buffer is returned before any read, and keys is local.
     if (M > 0) {
-      q.enqueueWriteBuffer(factors, CL_FALSE, 0, batch.factors.size() * sizeof(float), batch.factors.data());
-      q.enqueueWriteBuffer(kbuf, CL_FALSE, 0, keys.size() * sizeof(cl_uint), keys.data());
+      q.enqueueWriteBuffer(factors, CL_TRUE, 0, batch.factors.size() * sizeof(float), batch.factors.data());
+      q.enqueueWriteBuffer(kbuf, CL_TRUE, 0, keys.size() * sizeof(cl_uint), keys.data());
     }
-    q.enqueueWriteBuffer(offsets, CL_FALSE, 0, batch.offsets.size() * sizeof(cl_uint), batch.offsets.data());
+    q.enqueueWriteBuffer(offsets, CL_TRUE, 0, batch.offsets.size() * sizeof(cl_uint), batch.offsets.data());
     k.setArg(0, factors);
     k.setArg(1, kbuf);
     k.setArg(2, offsets);
@@ -40,8 +43,19 @@ void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float
     k.setArg(7, result);
     const std::size_t local = 64;
     const std::size_t global = (N + local - 1) / local * local;
-    q.enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(global), cl::NDRange(local));
-    q.enqueueReadBuffer(result, CL_TRUE, 0, 3 * N * sizeof(float), out.data());
+    if (global > 0) q.enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(global), cl::NDRange(local));
+    return result;
+  } catch (const cl::Error& e) {
+    throw_cl_error(e);
+  }
+}
+
+void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float> out) {
+  const cl::Buffer result = gmm_sample_buffer(ctx, batch);
+  if (out.empty()) return;
+  try {
+    auto lock = ctx.lock();
+    ctx.queue().enqueueReadBuffer(result, CL_TRUE, 0, out.size_bytes(), out.data());
   } catch (const cl::Error& e) {
     throw_cl_error(e);
   }

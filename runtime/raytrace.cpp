@@ -12,13 +12,13 @@
 
 namespace gmmx::rt {
 
-// runtime/raytrace_cl.cpp and runtime/gmm_sample_cl.cpp (built with OpenCL only; without it, the
-// device lambdas that call them are never invoked, so never emitted).
+// runtime/raytrace_cl.cpp (built with OpenCL only; without it, the device lambdas that call them are
+// never invoked, so never emitted).
 void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
                  std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks);
-namespace detail {
-void gmm_sample_opencl(ClContext& ctx, const SampleBatch& batch, std::span<float> out);
-}  // namespace detail
+/// Pass 1 for rays made of GMM samples, the samples drawn into a device buffer that the trace reads.
+void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, std::span<const CellBox> boxes,
+                         float max_range_m, std::vector<std::uint32_t>& marks);
 
 LogOddsParams LogOddsParams::from_probabilities(double p_hit, double p_miss, double p_clamp_min, double p_clamp_max) {
   const bool ok = std::isfinite(p_hit) && std::isfinite(p_miss) && std::isfinite(p_clamp_min) &&
@@ -233,21 +233,7 @@ RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, 
   RaytraceStats stats = mark_and_apply(
       runtime, "raytrace_samples", grid, arrays, params, marks_scratch,
       [&](ClContext& ctx, std::vector<std::uint32_t>& marks) {
-        // Draw on the device into a host buffer, then pass 1 on the device as in raytrace_insert.
-        std::vector<float> ends(3 * n);
-        detail::gmm_sample_opencl(ctx, sb, ends);
-        std::vector<float> origins(3 * m);
-        std::vector<std::uint8_t> occupied(n);
-        for (std::size_t c = 0; c < m; ++c) {
-          std::copy_n(rays.origins_m.data() + 3 * std::size_t{rays.origin_of[c]}, 3, origins.data() + 3 * c);
-          std::fill(occupied.begin() + sb.offsets[c], occupied.begin() + sb.offsets[c + 1], rays.occupied_of[c] != 0 ? 1 : 0);
-        }
-        RayBatch batch;
-        batch.origins_m = origins;
-        batch.endpoints_m = ends;
-        batch.occupied = occupied;
-        batch.group_begin = sb.offsets;
-        raytrace_cl(ctx, batch, sb.offsets, grid, boxes, options.max_range_m, marks);
+        raytrace_samples_cl(ctx, rays, grid, boxes, options.max_range_m, marks);
       },
       [&](std::vector<std::uint32_t>& marks) {
         fallback::raytrace_mark_samples(rays, grid, boxes, options.max_range_m, marks);

@@ -9,12 +9,23 @@
 
 namespace gmmx::rt {
 
-void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
-                 std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
+namespace detail {
+cl::Buffer gmm_sample_buffer(ClContext& ctx, const SampleBatch& batch);  // runtime/gmm_sample_cl.cpp
+}  // namespace detail
+
+namespace {
+
+/// A read-only device copy of host data, made at creation (the caller's spans are not retained).
+cl::Buffer read_only(ClContext& ctx, const void* p, std::size_t bytes) {
+  return cl::Buffer(ctx.context(), CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes, const_cast<void*>(p));
+}
+
+/// Pass 1 on the device for n rays whose origins, end points and occupancy flags are already in
+/// device buffers (laid out as in RayBatch).
+void raytrace_buffers(ClContext& ctx, const cl::Buffer& origins, const cl::Buffer& ends, const cl::Buffer& occ,
+                      std::size_t n, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
+                      std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
   const std::size_t words = mark_word_count(grid);
-  const std::size_t n = batch.ray_count();
-  marks.assign(words, 0u);
-  if (n == 0 || boxes.empty()) return;
   try {
     // Correctly rounded float division and sqrt, as on the CPU, so both backends pick the same voxels.
     cl::Kernel k = ctx.kernel("raytrace.cl", "raytrace_mark", "-cl-fp32-correctly-rounded-divide-sqrt");
@@ -28,16 +39,8 @@ void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uin
     const bool per_ray = group_begin.empty();
     const std::uint32_t* gb = per_ray ? one_group : group_begin.data();
     const std::size_t gb_size = per_ray ? 2 : group_begin.size();
-    // Read-only inputs are copied at creation (CL_MEM_COPY_HOST_PTR), so the caller's spans are not
-    // retained past the call.
-    auto ro = [&](const void* p, std::size_t bytes) {
-      return cl::Buffer(c, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes, const_cast<void*>(p));
-    };
-    cl::Buffer origins = ro(batch.origins_m.data(), batch.origins_m.size_bytes());
-    cl::Buffer ends = ro(batch.endpoints_m.data(), batch.endpoints_m.size_bytes());
-    cl::Buffer occ = ro(batch.occupied.data(), batch.occupied.size_bytes());
-    cl::Buffer groups = ro(gb, gb_size * sizeof(std::uint32_t));
-    cl::Buffer box_buf = ro(box_ints.data(), box_ints.size() * sizeof(cl_int));
+    cl::Buffer groups = read_only(ctx, gb, gb_size * sizeof(std::uint32_t));
+    cl::Buffer box_buf = read_only(ctx, box_ints.data(), box_ints.size() * sizeof(cl_int));
     cl::Buffer mask(c, CL_MEM_READ_WRITE, words * sizeof(cl_uint));
 
     int a = 0;
@@ -67,6 +70,47 @@ void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uin
     const std::size_t global = (n + kLocal - 1) / kLocal * kLocal;
     q.enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(global), cl::NDRange(kLocal));
     q.enqueueReadBuffer(mask, CL_TRUE, 0, words * sizeof(cl_uint), marks.data());
+  } catch (const cl::Error& e) {
+    throw_cl_error(e);
+  }
+}
+
+}  // namespace
+
+void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
+                 std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
+  const std::size_t n = batch.ray_count();
+  marks.assign(mark_word_count(grid), 0u);
+  if (n == 0 || boxes.empty()) return;
+  try {
+    const cl::Buffer origins = read_only(ctx, batch.origins_m.data(), batch.origins_m.size_bytes());
+    const cl::Buffer ends = read_only(ctx, batch.endpoints_m.data(), batch.endpoints_m.size_bytes());
+    const cl::Buffer occ = read_only(ctx, batch.occupied.data(), batch.occupied.size_bytes());
+    raytrace_buffers(ctx, origins, ends, occ, n, group_begin, grid, boxes, max_range_m, marks);
+  } catch (const cl::Error& e) {
+    throw_cl_error(e);
+  }
+}
+
+void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, std::span<const CellBox> boxes,
+                         float max_range_m, std::vector<std::uint32_t>& marks) {
+  const SampleBatch& sb = rays.samples;
+  const std::size_t n = sb.sample_count(), m = sb.component_count();
+  marks.assign(mark_word_count(grid), 0u);
+  if (n == 0 || boxes.empty()) return;
+  // The samples stay on the device: drawn into a buffer that pass 1 reads as its end points, with
+  // one origin per component (the groups are the sample offsets).
+  std::vector<float> origins(3 * m);
+  std::vector<std::uint8_t> occupied(n);
+  for (std::size_t c = 0; c < m; ++c) {
+    std::copy_n(rays.origins_m.data() + 3 * std::size_t{rays.origin_of[c]}, 3, origins.data() + 3 * c);
+    std::fill(occupied.begin() + sb.offsets[c], occupied.begin() + sb.offsets[c + 1], rays.occupied_of[c] != 0 ? 1 : 0);
+  }
+  try {
+    const cl::Buffer ends = detail::gmm_sample_buffer(ctx, sb);
+    const cl::Buffer origin_buf = read_only(ctx, origins.data(), origins.size() * sizeof(float));
+    const cl::Buffer occ = read_only(ctx, occupied.data(), occupied.size());
+    raytrace_buffers(ctx, origin_buf, ends, occ, n, sb.offsets, grid, boxes, max_range_m, marks);
   } catch (const cl::Error& e) {
     throw_cl_error(e);
   }
