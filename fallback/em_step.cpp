@@ -25,8 +25,7 @@ constexpr std::uint32_t kBlock = 256;
 /// Every block is processed in whole vectors of kLanes points (16 floats: one AVX-512 register,
 /// two AVX2 ones): a window's last, partial block is padded with points at the window centre whose
 /// responsibilities are set to 0, so it runs in the same vector code as the full blocks instead of
-/// the compiler's narrower and scalar remainder loops (one such block per window and iteration:
-/// with the paper's 10 components per window, the remainder loops cost ~8% of the E-step).
+/// the compiler's narrower and scalar remainder loops.
 constexpr std::uint32_t kLanes = 16;
 static_assert(kBlock % kLanes == 0);
 

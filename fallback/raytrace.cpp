@@ -240,9 +240,8 @@ std::size_t max_path(std::span<const rt::CellBox> boxes) {
 }
 
 /// Lane-group tracing of rays given one at a time: each ray is prepared (gmmx_rt_prepare, scalar)
-/// into two lane groups, which are traced against every box once full (or on flush). (Compacting
-/// the groups to the rays that meet a box first was measured slower: the walks of rays that miss
-/// cost little, the copying more.)
+/// into two lane groups, which are traced against every box once full (or on flush). The groups are
+/// not compacted to the rays that meet a box: the walks of rays that miss cost less than the copy.
 class LaneTracer {
  public:
   LaneTracer(const rt::RayGrid& grid, std::span<const rt::CellBox> boxes, float max_range_m, std::uint32_t* mask)

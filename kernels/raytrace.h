@@ -149,9 +149,8 @@ GMMX_FN int gmmx_rt_trace_box(float sx, float sy, float sz, float ex, float ey, 
   gmmx_u32 bits = 0u;
   for (int k = 0; k < steps; ++k) {
     bits |= GMMX_RT_MARK_FREE << (2u * ((gmmx_u32)lin & 15u));
-    /* Smallest next crossing, ties to the lower axis. (A fully arithmetic select was measured
-     * slower: it puts compare -> convert -> multiply -> add on the loop-carried chain, while the
-     * branches are speculated past.) */
+    /* Smallest next crossing, ties to the lower axis. Branches, not an arithmetic select: a select
+     * puts compare -> convert -> multiply -> add on the loop-carried chain; branches are speculated. */
     const int ax = (tnx <= tny && tnx <= tnz) ? 0 : (tny <= tnz ? 1 : 2);
     lin += ax == 0 ? stepx : (ax == 1 ? stepy_lin : stepz_lin);
     rx -= ax == 0 ? 1 : 0;

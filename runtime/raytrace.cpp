@@ -36,7 +36,7 @@ LogOddsParams LogOddsParams::from_probabilities(double p_hit, double p_miss, dou
 namespace {
 
 /// No NaN or Inf: an exponent field of all ones. An integer OR over the bits, which vectorises
-/// (a loop of std::isfinite with an early exit does not; it was 5% of a reconstruction).
+/// (a loop of std::isfinite with an early exit does not).
 bool all_finite(std::span<const float> v) {
   std::uint32_t bad = 0;
   for (float x : v) {

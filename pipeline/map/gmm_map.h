@@ -65,8 +65,8 @@ struct GmmMapConfig {
   /// component's spread across the surface).
   float box_margin_m = 0.2f;
   /// Candidate search of submap(). Both give the same submap (the brute-force result, tested); the
-  /// keyframe-origin filter is the default because it measured 40x faster than the paper's KD-tree
-  /// query on a 1000-keyframe map (0.56 ms vs 24 ms, docs/map.md).
+  /// keyframe-origin filter is the default: one point-box distance per keyframe costs far less than
+  /// the paper's KD-tree query on large maps (bench/bench_map.cpp).
   SubmapCandidates candidates = SubmapCandidates::KeyframeOrigins;
 
   /// Throws std::invalid_argument on negative/non-finite values.

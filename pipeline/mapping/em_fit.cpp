@@ -30,10 +30,9 @@ double philox_uniform(std::uint64_t seed, std::uint64_t stream, std::uint64_t dr
   return random::uniform53(r[0], r[1]);
 }
 
-/// (double)(float)x. The float goes through a volatile: GCC 12.2's SLP vectoriser folds
-/// float_extend(float_truncate(x)) of a 2-lane vector back to x at -O2/-O3 (checked on Debian 12's
-/// g++ 12.2.0, with and without -march=native), which silently left window centres unrounded and
-/// broke the float/double consistency the M-step relies on.
+/// (double)(float)x, the float through a volatile: GCC's SLP vectoriser may fold
+/// float_extend(float_truncate(x)) of a 2-lane vector back to x, which would leave window centres
+/// unrounded and break the float/double consistency the M-step relies on.
 double round_to_float(double x) {
   volatile float f = static_cast<float>(x);
   return static_cast<double>(f);
