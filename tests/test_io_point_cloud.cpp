@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline/io/lzf.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "support/test_support.h"
 

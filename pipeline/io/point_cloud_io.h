@@ -75,9 +75,4 @@ std::string bzip2_decompress(const std::string& data, const std::string& name);
 /// failed write is a FormatError naming the file. Used by every writer of gmmx.
 void write_file_bytes(const std::string& path, const std::string& data);
 
-/// LZF (liblzf's format, as used by PCD binary_compressed). decompress throws FormatError (with
-/// `name` in the message) on any out-of-bounds back reference, truncated run or size mismatch.
-std::string lzf_compress(const std::string& in);
-std::string lzf_decompress(const char* in, std::size_t in_size, std::size_t out_size, const std::string& name);
-
 }  // namespace gmmx::io

@@ -1,6 +1,7 @@
 // LZF decompression (PCD binary_compressed): the first 2 bytes are the declared output size (up to
 // 64 KiB), the rest the data. What decompresses must compress and decompress back to itself.
-#include "pipeline/io/point_cloud_io.h"
+#include "pipeline/io/input_limits.h"
+#include "pipeline/io/lzf.h"
 #include "tests/fuzz/fuzz_common.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
