@@ -17,6 +17,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "pipeline/io/input_limits.h"
@@ -48,6 +49,11 @@ PointCloud parse_point_cloud(const std::string& data, CloudFormat format, const 
 enum class PcdEncoding { Ascii, Binary, BinaryCompressed };
 enum class PlyEncoding { Ascii, BinaryLittleEndian, BinaryBigEndian };
 
+/// "ascii", "binary" or "binary_compressed" (PCD's DATA names); throws std::invalid_argument otherwise.
+PcdEncoding parse_pcd_encoding(std::string_view text);
+/// PLY's format names: "ascii", "binary_little_endian", "binary_big_endian".
+std::string_view to_string(PlyEncoding e);
+
 /// Writes by extension; PCD and PLY take the encoding, XYZ is text and .bin is KITTI float32 x4
 /// (intensity 0 where the cloud has none). XYZ stores x y z only. "NAME.EXT.bz2" writes NAME.EXT's
 /// format bzip2-compressed. Throws FormatError if the file cannot be written or (non-PCD) a
@@ -68,10 +74,5 @@ std::string bzip2_decompress(const std::string& data, const std::string& name);
 /// Writes data to path (truncating), checking the result after the close: a full disk or any other
 /// failed write is a FormatError naming the file. Used by every writer of gmmx.
 void write_file_bytes(const std::string& path, const std::string& data);
-
-/// LZF (liblzf's format, as used by PCD binary_compressed). decompress throws FormatError (with
-/// `name` in the message) on any out-of-bounds back reference, truncated run or size mismatch.
-std::string lzf_compress(const std::string& in);
-std::string lzf_decompress(const char* in, std::size_t in_size, std::size_t out_size, const std::string& name);
 
 }  // namespace gmmx::io
