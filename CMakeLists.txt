@@ -99,6 +99,8 @@ target_include_directories(gmmx_pipeline PRIVATE ${OCTOMAP_INCLUDE_DIRS})
 target_compile_definitions(gmmx_pipeline PRIVATE GMMX_VERSION_STRING="${PROJECT_VERSION}")
 gmmx_set_target_properties(gmmx_pipeline)
 include(GmmxRos)
+# Link format v2's decoder must compute bit for bit what its encoder computed (docs/map.md).
+set_source_files_properties(pipeline/map/link_v2.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
 # tools/: the gmmx command line.
 file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)

@@ -32,3 +32,14 @@ if(GMMX_OPENVDB_INCLUDE_DIR AND GMMX_OPENVDB_LIBRARY)
 else()
   message(STATUS "OpenVDB not found: bench_sparse is built without its OpenVDB cases (install libopenvdb-dev)")
 endif()
+
+# bench_link compares link format v2 with zstd (Debian libzstd-dev, trained dictionaries) when it is
+# installed.
+find_path(GMMX_ZSTD_INCLUDE_DIR zdict.h)
+find_library(GMMX_ZSTD_LIBRARY zstd)
+if(GMMX_ZSTD_INCLUDE_DIR AND GMMX_ZSTD_LIBRARY)
+  target_link_libraries(bench_link PRIVATE ${GMMX_ZSTD_LIBRARY})
+  target_compile_definitions(bench_link PRIVATE GMMX_HAVE_ZSTD=1)
+else()
+  message(STATUS "zstd not found: bench_link is built without its zstd cases (install libzstd-dev)")
+endif()

@@ -183,7 +183,8 @@ std::vector<std::vector<std::uint8_t>> sample_messages() {
   c.voxels = {{1, 2, 3, 0.85f}, {4, 5, 6, -0.4f}};
   RawScan s;
   s.points = Points::Random(3, 5);
-  return {encode_keyframe(random_keyframe(rng, 3, 2)), encode_changeset(c), encode_raw_scan(s)};
+  return {encode_keyframe(random_keyframe(rng, 3, 2)), encode_changeset(c), encode_raw_scan(s),
+          encode_keyframe_v2(random_keyframe(rng, 12, 7))};
 }
 
 TEST(LinkDecoder, EveryTruncationIsACleanError) {
@@ -268,7 +269,7 @@ TEST(LinkDecoder, HeaderErrorsHaveTheirCodes) {
   m[0] = 'X';
   EXPECT_EQ(code_of(m), LinkError::Code::BadMagic);
   m = good;
-  m[4] = 2;
+  m[4] = 3;
   EXPECT_EQ(code_of(m), LinkError::Code::UnknownVersion);
   m = good;
   m[6] = 9;

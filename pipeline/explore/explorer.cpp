@@ -80,6 +80,13 @@ void ExplorerConfig::validate() const {
     throw std::invalid_argument("ExplorerConfig.bounds must be finite and non-empty");
   if (after_complete == AfterComplete::Return && onboard.planner.global_frontiers.mode == planner::GlobalFrontierMode::Off)
     throw std::invalid_argument("--after-complete return needs the global frontier memory (--global-frontiers off given)");
+  if (link_version != link::kVersion && link_version != link::kVersion2)
+    throw std::invalid_argument("ExplorerConfig.link_version must be 1 or 2, not " + std::to_string(link_version));
+  link_novelty.validate();
+  link_coding.occupied.validate();
+  link_coding.free.validate();
+  if (!(std::isfinite(link_rate_bps) && link_rate_bps >= 0.0))
+    throw std::invalid_argument("ExplorerConfig.link_rate_bps must be >= 0 and finite (0: unlimited)");
   lidar.validate();
 }
 
@@ -197,6 +204,10 @@ struct Explorer::State {
   EntropyGrid entropy;
   onboard::Onboard robot;
   Ledger ledger;
+  link::NoveltyFilter novelty{cfg.link_novelty};
+  link::LinkQueue link_queue{cfg.link_rate_bps};
+  link::BaseStation station;
+  std::vector<LinkRecord> link_log;
   std::string method;
   Eigen::Vector3d home = Eigen::Vector3d::Zero();
 
@@ -262,9 +273,63 @@ struct Explorer::State {
       if (summary.time_to_coverage_s[i] < 0.0 && c >= RunSummary::kCoverageLevels[i]) summary.time_to_coverage_s[i] = t;
   }
 
-  /// The robot's transmissions since the last tick go on the link (the ledger counts them).
+  /// The robot's transmissions since the last tick go on the link in the configured format (the
+  /// ledger counts them as sent); what the link delivers by now reaches the base station.
   void send_outbox() {
-    for (const auto& m : robot.take_outbox()) ledger.record(method, m.bytes, m.t);
+    for (auto& m : robot.take_outbox()) {
+      std::vector<std::uint8_t> bytes = std::move(m.bytes);
+      if (m.kind == MessageKind::Keyframe && (cfg.link_version == link::kVersion2 || cfg.link_novelty.max_hellinger > 0.0)) {
+        const Keyframe sent = novelty.filter(link::decode_keyframe(bytes));
+        bytes = cfg.link_version == link::kVersion2 ? link::encode_keyframe_v2(sent, cfg.link_coding) : link::encode_keyframe(sent);
+      }
+      ledger.record(method, bytes, m.t);
+      link_log.push_back({m.t, -1.0, m.kind, link::peek_header(bytes).version, m.id, bytes.size()});
+      link_queue.push(m.kind, m.id, m.t, std::move(bytes));
+    }
+    for (auto& d : link_queue.advance(t)) {
+      link_log[d.sequence].delivered_t = d.delivered_t;
+      link::Received r;
+      r.header = link::peek_header(d.bytes);
+      r.message = link::decode(d.bytes);
+      r.bytes = std::move(d.bytes);
+      station.receive(r);
+      if (observer.delivered) {
+        d.bytes = std::move(r.bytes);
+        observer.delivered(d);
+      }
+    }
+  }
+
+  /// summary.json's "link": format, rate, bytes sent and delivered, keyframe latency (arrival - sending).
+  nlohmann::json link_summary() const {
+    std::vector<double> latency;
+    std::uint64_t delivered = 0, queued = 0;
+    for (const auto& r : link_log) {
+      if (r.delivered_t < 0.0) {
+        queued += r.bytes;
+        continue;
+      }
+      delivered += r.bytes;
+      if (r.kind == MessageKind::Keyframe) latency.push_back(r.delivered_t - r.sent_t);
+    }
+    std::sort(latency.begin(), latency.end());
+    auto quantile = [&](double q) {
+      return latency.empty() ? -1.0 : latency[static_cast<std::size_t>(std::floor(q * static_cast<double>(latency.size() - 1)))];
+    };
+    return {{"keyframe_version", cfg.link_version},
+            {"novelty_max_hellinger", cfg.link_novelty.max_hellinger},
+            {"novelty_dropped_components", novelty.dropped()},
+            {"rate_bps", cfg.link_rate_bps},
+            {"bytes_sent", ledger.total_bytes(method)},
+            {"bytes_delivered", delivered},
+            {"bytes_queued_at_end", queued},
+            {"mean_rate_bps", t > 0.0 ? 8.0 * static_cast<double>(ledger.total_bytes(method)) / t : 0.0},
+            {"keyframes_delivered", latency.size()},
+            {"keyframe_latency_p50_s", quantile(0.5)},
+            {"keyframe_latency_p95_s", quantile(0.95)},
+            {"keyframe_latency_max_s", latency.empty() ? -1.0 : latency.back()},
+            {"base_station_keyframes", station.map().size()},
+            {"base_station_components", station.map().component_count()}};
   }
 
   void record_metrics() {
@@ -426,6 +491,7 @@ struct Explorer::State {
     s.entropy_end_nats = entropy.entropy_nats();
     s.explored_m3 = entropy.explored_volume_m3();
     s.keyframes = robot.gmm_map().size();
+    s.link = link_summary();
     s.after_complete = to_string(cfg.after_complete);
     s.wall_s = wall_s;
     s.stage_profile = nlohmann::json::array();
@@ -583,6 +649,8 @@ const OgMap& Explorer::og_map() const { return s_->robot.og_map(); }
 const LocalGrid& Explorer::local_grid() const { return s_->robot.local_grid(); }
 const EntropyGrid& Explorer::entropy_grid() const { return s_->entropy; }
 const Ledger& Explorer::ledger() const { return s_->ledger; }
+const link::BaseStation& Explorer::base_station() const { return s_->station; }
+const std::vector<LinkRecord>& Explorer::link_log() const { return s_->link_log; }
 const ExplorerConfig& Explorer::config() const { return s_->cfg; }
 const Box& Explorer::bounds() const { return *s_->cfg.bounds; }
 RunSummary Explorer::summary() const { return s_->finish(0.0); }

@@ -18,6 +18,9 @@
 #include "pipeline/explore/run_recorder.h"
 #include "pipeline/map/entropy_grid.h"
 #include "pipeline/map/link.h"
+#include "pipeline/map/link_novelty.h"
+#include "pipeline/map/link_rate.h"
+#include "pipeline/map/link_stream.h"
 #include "pipeline/onboard/onboard.h"
 #include "pipeline/sim/lidar.h"
 #include "pipeline/sim/ray_caster.h"
@@ -74,6 +77,15 @@ struct ExplorerConfig {
   bool reachable_coverage = true;
   /// Index of the world's declared start pose used (recorded in summary.json; -1: a custom pose).
   int start_index = -1;
+  /// The link (docs/map.md): keyframes go out in this format (link::kVersion2, quantised and
+  /// entropy-coded with link_coding, or link::kVersion: 40 bytes a component); other messages in v1.
+  std::uint16_t link_version = link::kVersion2;
+  link::KeyframeCoding link_coding;
+  /// Components the map sent already explains are dropped before encoding (off by default).
+  link::NoveltyConfig link_novelty;
+  /// Capacity of the link in bit/s (0: unlimited, every message arrives when sent): the queue of
+  /// link_rate.h. The base station's map is built from what arrived.
+  double link_rate_bps = 0.0;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;
@@ -97,6 +109,18 @@ struct ExplorerObserver {
   std::function<void(const Frame&)> frame;  ///< each simulated frame, before the onboard module sees it
   /// each adopted planning round: the state it planned from and its result
   std::function<void(const planner::State&, const planner::PlanResult&)> plan;
+  /// each message as it arrives at the base station (delivered_t set), in arrival order
+  std::function<void(const link::QueuedMessage&)> delivered;
+};
+
+/// One message on the link, for link.csv: when it was sent and arrived, its kind, version and size.
+struct LinkRecord {
+  double sent_t = 0.0;
+  double delivered_t = -1.0;  ///< -1: still queued at the end of the run
+  link::MessageKind kind = link::MessageKind::Keyframe;
+  std::uint16_t version = link::kVersion;
+  std::uint64_t id = 0;
+  std::uint64_t bytes = 0;
 };
 
 class Explorer {
@@ -134,6 +158,10 @@ class Explorer {
   /// The exploration bounds in use (config.bounds or the world's).
   const Box& bounds() const;
   const Ledger& ledger() const;
+  /// The base station: the map rebuilt from the messages the link delivered.
+  const link::BaseStation& base_station() const;
+  /// Every message sent, in sending order, with its arrival time.
+  const std::vector<LinkRecord>& link_log() const;
   const ExplorerConfig& config() const;
   RunSummary summary() const;
 

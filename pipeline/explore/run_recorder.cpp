@@ -40,6 +40,7 @@ nlohmann::json to_json(const RunSummary& s) {
                         {"returned_home", s.returned_home},
                         {"wall_s", s.wall_s},
                         {"backend", s.backend},
+                        {"link", s.link},
                         {"stage_profile", s.stage_profile}};
 }
 

@@ -96,6 +96,8 @@ struct RunSummary {
   double wall_s = 0.0;
   std::string backend;
   nlohmann::json stage_profile = nlohmann::json::array();  ///< [{name, calls, mean_s, p95_s, total_s}]
+  /// The link: keyframe format, rate, bytes sent and delivered, keyframe latency (explorer.cpp).
+  nlohmann::json link = nlohmann::json::object();
 };
 
 nlohmann::json to_json(const RunSummary& s);

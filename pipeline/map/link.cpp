@@ -1,5 +1,7 @@
 // The link format v1 (see link.h for the byte layout).
 #include "pipeline/map/link.h"
+#include "pipeline/map/link_detail.h"
+#include "pipeline/map/link_v2.h"
 
 #include <algorithm>
 #include <array>
@@ -31,9 +33,6 @@ constexpr double kQuaternionNormTolerance = 1e-6;
 /// Largest deviation of R^T R from I (Frobenius) that the encoder still calls a rotation.
 constexpr double kRotationOrthonormalityTolerance = 1e-6;
 
-[[noreturn]] void fail(LinkError::Code code, const std::string& what) {
-  throw LinkError(code, "link: " + std::string(to_string(code)) + ": " + what);
-}
 
 // ---------------------------------------------------------------------------------------------
 // CRC32C
@@ -49,53 +48,17 @@ constexpr std::array<std::uint32_t, 256> make_crc_table() {
 }
 constexpr auto kCrcTable = make_crc_table();
 
-// ---------------------------------------------------------------------------------------------
-// Little-endian writer and bounds-checked reader.
+}  // namespace
 
-class Writer {
- public:
-  explicit Writer(std::size_t reserve) { bytes_.reserve(reserve); }
-  void u16(std::uint16_t v) { put(v, 2); }
-  void u32(std::uint32_t v) { put(v, 4); }
-  void u64(std::uint64_t v) { put(v, 8); }
-  void f32(float v) { u32(std::bit_cast<std::uint32_t>(v)); }
-  void f64(double v) { u64(std::bit_cast<std::uint64_t>(v)); }
-  std::vector<std::uint8_t>& bytes() { return bytes_; }
+namespace detail {
 
- private:
-  void put(std::uint64_t v, int n) {
-    for (int i = 0; i < n; ++i) bytes_.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
-  }
-  std::vector<std::uint8_t> bytes_;
-};
+[[noreturn]] void fail(LinkError::Code code, const std::string& what) {
+  throw LinkError(code, "link: " + std::string(to_string(code)) + ": " + what);
+}
 
-class Reader {
- public:
-  Reader(std::span<const std::uint8_t> bytes, std::size_t pos) : bytes_(bytes), pos_(pos) {}
-  std::uint16_t u16() { return static_cast<std::uint16_t>(get(2)); }
-  std::uint32_t u32() { return static_cast<std::uint32_t>(get(4)); }
-  std::uint64_t u64() { return get(8); }
-  float f32() { return std::bit_cast<float>(u32()); }
-  double f64() { return std::bit_cast<double>(u64()); }
-  std::size_t pos() const { return pos_; }
-  std::size_t remaining() const { return bytes_.size() - pos_; }
-
- private:
-  std::uint64_t get(int n) {
-    if (remaining() < static_cast<std::size_t>(n))
-      fail(LinkError::Code::Truncated, "field at byte " + std::to_string(pos_) + " runs past the message");
-    std::uint64_t v = 0;
-    for (int i = 0; i < n; ++i) v |= static_cast<std::uint64_t>(bytes_[pos_ + static_cast<std::size_t>(i)]) << (8 * i);
-    pos_ += static_cast<std::size_t>(n);
-    return v;
-  }
-  std::span<const std::uint8_t> bytes_;
-  std::size_t pos_;
-};
-
-void write_header(Writer& w, MessageKind kind, std::size_t length) {
+void write_header(Writer& w, MessageKind kind, std::size_t length, std::uint16_t version) {
   w.u32(kMagic);
-  w.u16(kVersion);
+  w.u16(version);
   w.u16(static_cast<std::uint16_t>(kind));
   w.u32(static_cast<std::uint32_t>(length));
 }
@@ -104,7 +67,7 @@ std::vector<std::uint8_t> finish(Writer& w, std::size_t expected) {
   auto& b = w.bytes();
   const std::uint32_t crc = crc32c(b);
   w.u32(crc);
-  if (b.size() != expected)  // an internal invariant: the layout constants and the writer agree
+  if (expected != 0 && b.size() != expected)  // an internal invariant: the layout constants and the writer agree
     throw std::logic_error("link: encoder wrote " + std::to_string(b.size()) + " bytes, expected " + std::to_string(expected));
   return std::move(b);
 }
@@ -160,7 +123,6 @@ Pose read_pose(Reader& r) {
   return T;
 }
 
-/// Empty string if the component is valid, else the reason.
 std::string component_problem(const GaussianComponent& c) {
   for (float v : c.cov)
     if (!std::isfinite(v)) return "covariance is not finite";
@@ -183,7 +145,6 @@ std::string component_problem(const GaussianComponent& c) {
   return {};
 }
 
-/// Empty if the mixture's counts and weights are within the input policy, else the reason.
 std::string gmm_problem(const Gmm& gmm) {
   if (auto p = io::gmm_counts_problem(gmm.support, gmm.components.size()); !p.empty()) return p;
   double sum = 0.0;
@@ -192,6 +153,12 @@ std::string gmm_problem(const Gmm& gmm) {
     return "weights sum to " + std::to_string(sum) + ", not 1";
   return {};
 }
+
+}  // namespace detail
+
+using namespace detail;
+
+namespace {
 
 void write_components(Writer& w, const Gmm& gmm, const char* which) {
   if (auto p = gmm_problem(gmm); !p.empty()) fail(LinkError::Code::InvalidContent, std::string(which) + " GMM: " + p);
@@ -220,8 +187,9 @@ void read_components(Reader& r, std::uint32_t count, Gmm& gmm, const char* which
   if (auto p = gmm_problem(gmm); !p.empty()) fail(LinkError::Code::InvalidContent, std::string(which) + " GMM: " + p);
 }
 
-/// Common decoder prologue: header, exact size, CRC. Returns a reader positioned after the header.
-Reader open_message(std::span<const std::uint8_t> bytes, Header& header) {
+}  // namespace
+
+Reader detail::open_message(std::span<const std::uint8_t> bytes, Header& header) {
   header = peek_header(bytes);
   if (bytes.size() < header.length)
     fail(LinkError::Code::Truncated, "message declares " + std::to_string(header.length) + " bytes, only " +
@@ -241,6 +209,7 @@ Reader open_message(std::span<const std::uint8_t> bytes, Header& header) {
   return Reader(bytes.first(body), kHeaderBytes);
 }
 
+namespace {
 void expect_kind(const Header& h, MessageKind want) {
   if (h.kind != want)
     fail(LinkError::Code::WrongKind, "expected a " + std::string(to_string(want)) + " message, got a " +
@@ -370,11 +339,13 @@ Header peek_header(std::span<const std::uint8_t> bytes) {
   }
   Header h;
   h.version = r.u16();
-  if (h.version != kVersion)
-    fail(LinkError::Code::UnknownVersion, "version " + std::to_string(h.version) + " (this decoder reads version " +
-                                              std::to_string(kVersion) + ")");
+  if (h.version != kVersion && h.version != kVersion2)
+    fail(LinkError::Code::UnknownVersion, "version " + std::to_string(h.version) + " (this decoder reads versions " +
+                                              std::to_string(kVersion) + " and " + std::to_string(kVersion2) + ")");
   const std::uint16_t kind = r.u16();
   if (kind < 1 || kind > 3) fail(LinkError::Code::UnknownKind, "kind " + std::to_string(kind));
+  if (h.version == kVersion2 && kind != static_cast<std::uint16_t>(MessageKind::Keyframe))
+    fail(LinkError::Code::UnknownKind, "kind " + std::to_string(kind) + " in version 2 (which has keyframes only)");
   h.kind = static_cast<MessageKind>(kind);
   h.length = r.u32();
   if (h.length > kMaxMessageBytes)
@@ -396,7 +367,7 @@ std::vector<std::uint8_t> encode_keyframe(const Keyframe& k) {
   check_size(n, "keyframe");
   if (!std::isfinite(k.t)) fail(LinkError::Code::InvalidContent, "keyframe time is not finite");
   Writer w(n);
-  write_header(w, MessageKind::Keyframe, n);
+  write_header(w, MessageKind::Keyframe, n, kVersion);
   w.u64(k.id);
   w.f64(k.t);
   write_pose(w, k.T_W_S, "keyframe");
@@ -417,7 +388,7 @@ std::vector<std::uint8_t> encode_changeset(const OgChangeset& c) {
   if (!std::isfinite(c.resolution_m) || !(c.resolution_m > 0.0f))
     fail(LinkError::Code::InvalidContent, "changeset resolution is not a positive finite number");
   Writer w(n);
-  write_header(w, MessageKind::OgChangeset, n);
+  write_header(w, MessageKind::OgChangeset, n, kVersion);
   w.u64(c.sequence);
   w.f64(c.t);
   w.f32(c.resolution_m);
@@ -442,7 +413,7 @@ std::vector<std::uint8_t> encode_raw_scan(const RawScan& s) {
   if (!std::isfinite(s.t)) fail(LinkError::Code::InvalidContent, "raw scan time is not finite");
   if (!s.points.allFinite()) fail(LinkError::Code::InvalidContent, "raw scan has non-finite points");
   Writer w(n);
-  write_header(w, MessageKind::RawScan, n);
+  write_header(w, MessageKind::RawScan, n, kVersion);
   w.u64(s.sequence);
   w.f64(s.t);
   write_pose(w, s.T_W_S, "raw scan");
@@ -463,11 +434,29 @@ std::vector<std::uint8_t> encode(const Message& message) {
       message);
 }
 
+std::vector<std::uint8_t> encode(const Message& message, std::uint16_t version) {
+  if (version == kVersion) return encode(message);
+  if (version != kVersion2) throw std::invalid_argument("link: no format version " + std::to_string(version));
+  if (const auto* k = std::get_if<Keyframe>(&message)) return encode_keyframe_v2(*k);
+  fail(LinkError::Code::UnknownKind, "version 2 has keyframes only");
+}
+
 Keyframe decode_keyframe(std::span<const std::uint8_t> bytes) {
   Header h;
   Reader r = open_message(bytes, h);
   expect_kind(h, MessageKind::Keyframe);
+  if (h.version == kVersion2) return decode_keyframe_v2_body(r, bytes.first(h.length - kCrcBytes), nullptr);
   return decode_keyframe_body(r, h);
+}
+
+KeyframeCoding keyframe_coding(std::span<const std::uint8_t> bytes) {
+  Header h;
+  Reader r = open_message(bytes, h);
+  expect_kind(h, MessageKind::Keyframe);
+  if (h.version != kVersion2) fail(LinkError::Code::UnknownVersion, "a version 1 keyframe carries no quantisation");
+  KeyframeCoding coding;
+  (void)decode_keyframe_v2_body(r, bytes.first(h.length - kCrcBytes), &coding);
+  return coding;
 }
 
 OgChangeset decode_changeset(std::span<const std::uint8_t> bytes) {
@@ -488,7 +477,9 @@ Message decode(std::span<const std::uint8_t> bytes) {
   Header h;
   Reader r = open_message(bytes, h);
   switch (h.kind) {
-    case MessageKind::Keyframe: return decode_keyframe_body(r, h);
+    case MessageKind::Keyframe:
+      if (h.version == kVersion2) return decode_keyframe_v2_body(r, bytes.first(h.length - kCrcBytes), nullptr);
+      return decode_keyframe_body(r, h);
     case MessageKind::OgChangeset: return decode_changeset_body(r, h);
     case MessageKind::RawScan: return decode_raw_scan_body(r, h);
   }

@@ -56,6 +56,8 @@ namespace gmmx::link {
 
 inline constexpr std::uint32_t kMagic = 0x4C584D47u;  ///< "GMXL" read as a little-endian u32
 inline constexpr std::uint16_t kVersion = 1;
+/// Link format v2: quantised, entropy-coded keyframes (kind 1 only; docs/map.md, "Link format v2").
+inline constexpr std::uint16_t kVersion2 = 2;
 inline constexpr std::size_t kHeaderBytes = 12;
 inline constexpr std::size_t kCrcBytes = 4;
 /// Largest message accepted (and produced): 64 MiB, far above a keyframe (200 components = 8 KB) or
@@ -131,6 +133,47 @@ std::vector<std::uint8_t> encode_keyframe(const Keyframe& keyframe);
 std::vector<std::uint8_t> encode_changeset(const OgChangeset& changeset);
 std::vector<std::uint8_t> encode_raw_scan(const RawScan& scan);
 std::vector<std::uint8_t> encode(const Message& message);
+/// `message` in link format `version` (kVersion or kVersion2; v2 has keyframes only and codes them
+/// with the default KeyframeCoding). Throws std::invalid_argument for another version, LinkError as
+/// the encoders.
+std::vector<std::uint8_t> encode(const Message& message, std::uint16_t version);
+
+/// How link format v2 quantises one GMM. Every step is stored in the message header (as f32; the
+/// encoder quantises with the f32 value), so a message decodes on its own. Error bounds per field:
+/// see keyframe_v2_error_bound() and docs/map.md.
+struct Quantisation {
+  /// Means: integers times this step relative to the keyframe's sensor origin; error <= step / 2 per
+  /// axis. 0.02 m: a fifth of the finest evaluation voxel (0.1 m).
+  double mean_step_m = 0.02;
+  /// The covariance as its Cholesky factor C (Sigma = C C^T, C lower triangular): ln C_ii (the
+  /// conditional standard deviations) in steps of this; error <= step / 2, i.e. within 2.5 % for 0.05.
+  double log_sd_step = 0.05;
+  /// The off-diagonals C_ij (i > j) divided by their row's C_ii, in steps of this; error <= step / 2.
+  /// Relative to C_ii, so a thin component's tilt is kept as well as its thickness.
+  double ratio_step = 0.05;
+  /// Weights as integers summing to 2^weight_bits exactly (largest-remainder apportionment of the
+  /// normalised weights); error < 2^-weight_bits. 12: a 5,000-point mixture's samples within ~1.2.
+  int weight_bits = 12;
+
+  /// Throws std::invalid_argument naming the field: steps must be finite, mean_step_m in [1e-6, 10] m,
+  /// log_sd_step and ratio_step in [1e-4, 1], weight_bits in [4, 24].
+  void validate() const;
+  bool operator==(const Quantisation&) const = default;
+};
+
+/// The quantisation of a v2 keyframe message's two mixtures.
+struct KeyframeCoding {
+  Quantisation occupied;
+  Quantisation free;
+  bool operator==(const KeyframeCoding&) const = default;
+};
+
+/// Link format v2 keyframe message (docs/map.md): the same content as v1, quantised as `coding`
+/// says, components in canonical (Morton) order, entropy-coded. Throws LinkError(InvalidContent) for
+/// content v1 refuses too, std::invalid_argument for an invalid coding.
+std::vector<std::uint8_t> encode_keyframe_v2(const Keyframe& keyframe, const KeyframeCoding& coding = {});
+/// The quantisation stored in a v2 keyframe message (checks the header and the CRC; LinkError).
+KeyframeCoding keyframe_coding(std::span<const std::uint8_t> bytes);
 
 /// Size encode_keyframe would produce, without encoding (for accounting). Likewise the others.
 std::size_t keyframe_message_bytes(std::size_t occupied_components, std::size_t free_components);

@@ -39,10 +39,12 @@ add_library(gmmx_decoders STATIC
   ${GMMX_ROOT}/pipeline/io/ply_format.cpp
   ${GMMX_ROOT}/pipeline/io/point_cloud_io.cpp
   ${GMMX_ROOT}/pipeline/map/link.cpp
+  ${GMMX_ROOT}/pipeline/map/link_v2.cpp
   ${GMMX_ROOT}/pipeline/mapping/gmm_json.cpp
   ${GMMX_ROOT}/pipeline/mapping/gmm_ops.cpp
   ${GMMX_ROOT}/pipeline/sim/mesh.cpp
   ${GMMX_ROOT}/pipeline/sim/file_source.cpp)
+set_source_files_properties(${GMMX_ROOT}/pipeline/map/link_v2.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_include_directories(gmmx_decoders PUBLIC ${GMMX_ROOT})
 target_link_libraries(gmmx_decoders PUBLIC Eigen3::Eigen TBB::tbb nlohmann_json::nlohmann_json BZip2::BZip2)
 target_compile_options(gmmx_decoders PUBLIC ${GMMX_FUZZ_SANITIZE} -fsanitize=fuzzer-no-link -Wall -Wextra -Werror)
@@ -57,6 +59,10 @@ function(gmmx_fuzz_target name source)
 endfunction()
 
 gmmx_fuzz_target(link fuzz_link.cpp)
+gmmx_fuzz_target(link_v2 fuzz_link_v2.cpp)
+# Writes tests/fuzz/corpus/link_v2/ (range-coded seeds need the real encoder).
+add_executable(make_link_v2_corpus make_link_v2_corpus.cpp)
+target_link_libraries(make_link_v2_corpus PRIVATE gmmx_decoders)
 gmmx_fuzz_target(pcd fuzz_cloud.cpp GMMX_FUZZ_FORMAT=Pcd)
 gmmx_fuzz_target(ply_cloud fuzz_cloud.cpp GMMX_FUZZ_FORMAT=Ply)
 gmmx_fuzz_target(xyz fuzz_cloud.cpp GMMX_FUZZ_FORMAT=Xyz)

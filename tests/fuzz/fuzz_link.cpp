@@ -12,8 +12,10 @@ void decode_and_reencode(std::span<const std::uint8_t> bytes) {
   using namespace gmmx;
   try {
     const link::Message m = link::decode(bytes);
-    const std::vector<std::uint8_t> again = link::encode(m);
-    fuzz::require(again.size() == bytes.size(), "a decoded message re-encodes to its size");
+    const std::uint16_t version = link::peek_header(bytes).version;
+    const std::vector<std::uint8_t> again = link::encode(m, version);
+    // v1 stores every value as is; v2's re-encoding properties are fuzz_link_v2's.
+    if (version == link::kVersion) fuzz::require(again.size() == bytes.size(), "a decoded v1 message re-encodes to its size");
     (void)link::decode(again);
   } catch (const link::LinkError&) {
   }

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Writes the seed corpora of the fuzz targets, tests/fuzz/corpus/<target>/: a few small valid
 inputs per decoder, each exercising another branch (encodings, endianness, lists, comments, every
-link message kind). Run from anywhere; rewrites the files in place."""
+link message kind). Run from anywhere; rewrites the files in place. The link_v2 seeds are range-coded
+and come from the real encoder instead: build/fuzz/make_link_v2_corpus tests/fuzz/corpus/link_v2."""
 import bz2
 import json
 import os

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <unistd.h>
 
@@ -71,6 +72,10 @@ struct ExploreArgs {
   std::string global_frontiers = "always";
   std::string bounds;
   std::string after_complete = "stop";
+  std::string link = "v2";
+  double link_rate_bps = 0.0;
+  double link_novelty = 0.0;
+  std::string link_out;
 };
 
 void write_outputs(const explore::Explorer& ex, const RunRecorder& recorder, const ExploreArgs& args,
@@ -103,6 +108,14 @@ void write_outputs(const explore::Explorer& ex, const RunRecorder& recorder, con
     std::ostringstream ledger;
     ex.ledger().write_csv(ledger);
     recorder.write_file("ledger.csv", ledger.str());
+  }
+  {
+    std::ostringstream link_csv;
+    link_csv << "sent_t,delivered_t,kind,version,id,bytes\n";
+    for (const auto& r : ex.link_log())
+      link_csv << r.sent_t << ',' << r.delivered_t << ',' << link::to_string(r.kind) << ',' << r.version << ',' << r.id << ','
+               << r.bytes << '\n';
+    recorder.write_file("link.csv", link_csv.str());
   }
   recorder.write_file("profile.txt", runtime.profiler().table());
   if (args.plots) {
@@ -158,6 +171,20 @@ const Command kExplore{
                      "once no reachable frontier is left: stop the run, return to the start, or continue")
           ->check(CLI::IsMember({"stop", "return", "continue"}))
           ->capture_default_str();
+      sub.add_option("--link", args->link, "keyframe format on the link: v2 (quantised, entropy-coded) or v1 (10 float32 a "
+                                           "component)")
+          ->check(CLI::IsMember({"v1", "v2"}))
+          ->capture_default_str();
+      sub.add_option("--link-rate", args->link_rate_bps, "link capacity in bit/s: messages queue, keyframes first (0: unlimited)")
+          ->check(non_negative_number())
+          ->capture_default_str();
+      sub.add_option("--link-novelty", args->link_novelty,
+                     "drop components within this Hellinger distance of one already sent (0: off; docs/map.md)")
+          ->check(CLI::Range(0.0, 1.0))
+          ->capture_default_str();
+      sub.add_option("--link-out", args->link_out,
+                     "write every message as it arrives to this file or FIFO (`gmmx receive` reads it; a FIFO blocks until "
+                     "its reader opens it)");
       auto config_file = std::make_shared<ConfigFileOption>(sub);
       return [args, config_file, &globals] {
         // The config: defaults, then --config, then the options given (config_option.h).
@@ -175,6 +202,9 @@ const Command kExplore{
           pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
         if (given("--bounds")) config.bounds = explore::parse_bounds(args->bounds);
         if (given("--after-complete")) config.after_complete = explore::parse_after_complete(args->after_complete);
+        if (given("--link")) config.link_version = args->link == "v1" ? link::kVersion : link::kVersion2;
+        if (given("--link-rate")) config.link_rate_bps = args->link_rate_bps;
+        if (given("--link-novelty")) config.link_novelty.max_hellinger = args->link_novelty;
         args->seed = config.seed;  // the world and the map cloud use the run's seed too
 
         rt::Runtime runtime(globals.runtime_options());
@@ -197,6 +227,16 @@ const Command kExplore{
         if (config_file->dump(config)) return 0;
 
         explore::Explorer explorer(runtime, world, start, config);
+        std::unique_ptr<std::FILE, int (*)(std::FILE*)> link_out(nullptr, &std::fclose);
+        if (!args->link_out.empty()) {
+          link_out.reset(std::fopen(args->link_out.c_str(), "wb"));
+          if (!link_out) throw std::runtime_error("--link-out: cannot open " + args->link_out + " for writing");
+          explorer.set_observer({{}, {}, [&](const link::QueuedMessage& m) {
+                                   if (std::fwrite(m.bytes.data(), 1, m.bytes.size(), link_out.get()) != m.bytes.size() ||
+                                       std::fflush(link_out.get()) != 0)
+                                     throw std::runtime_error("--link-out: writing " + args->link_out + " failed");
+                                 }});
+        }
         RunRecorder recorder(args->out);
         io::write_file_bytes((std::filesystem::path(args->out) / "config.json").string(), config::dump(explorer.config()));
         const bool tty = isatty(fileno(stderr)) != 0;
@@ -228,6 +268,14 @@ const Command kExplore{
                     human_bytes(static_cast<double>(summary.bytes_sent)).c_str(),
                     static_cast<unsigned long long>(summary.keyframes),
                     human_bytes(static_cast<double>(summary.bytes_raw)).c_str());
+        const auto& ls = summary.link;
+        std::printf("  link: keyframes in v%d, mean %.0f bit/s", ls.at("keyframe_version").get<int>(),
+                    ls.at("mean_rate_bps").get<double>());
+        if (args->link_rate_bps > 0.0)
+          std::printf("; at %.0f bit/s keyframe latency p50 %.1f s, p95 %.1f s, %s still queued at the end", args->link_rate_bps,
+                      ls.at("keyframe_latency_p50_s").get<double>(), ls.at("keyframe_latency_p95_s").get<double>(),
+                      human_bytes(static_cast<double>(ls.at("bytes_queued_at_end").get<std::uint64_t>())).c_str());
+        std::printf("\n");
         std::printf("  collisions %d, minimum clearance %.2f m, plans %llu (%llu without a feasible action)%s\n",
                     summary.collisions, summary.min_clearance_m, static_cast<unsigned long long>(summary.plans),
                     static_cast<unsigned long long>(summary.plans_stopped), summary.stopped_early ? ", stopped early" : "");
