@@ -18,7 +18,7 @@
 namespace gmmx {
 namespace {
 
-struct Run {
+struct Recorded {
   std::string dir;
   std::vector<std::uint8_t> stream;
 };
@@ -36,9 +36,9 @@ std::vector<std::uint8_t> read_bytes(const std::string& path) {
   return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
 }
 
-const Run& run() {
-  static const Run r = [] {
-    Run x;
+const Recorded& recorded() {
+  static const Recorded r = [] {
+    Recorded x;
     x.dir = test::temp_dir("cmd_receive");
     const int rc = test::run_command(std::string(GMMX_CLI) + " --backend cpu --threads 2 --quiet explore --world cave --duration 12 "
                                      "--no-plots --cloud-points 0 --link-out " + x.dir + "/stream.bin --out " + x.dir + "/run > /dev/null 2>&1");
@@ -80,7 +80,7 @@ void expect_same_map(const std::string& received_path, const std::string& onboar
 }
 
 TEST(CmdReceive, RebuildsTheExplorersMapFromItsStream) {
-  const Run& r = run();
+  const Recorded& r = recorded();
   ASSERT_FALSE(r.stream.empty());
   std::string out;
   ASSERT_EQ(receive(r.dir + "/stream.bin --out " + r.dir + "/rx --cloud-points 5000 --compare " + r.dir + "/run/map.gmmx", &out), 0)
@@ -108,7 +108,7 @@ TEST(CmdReceive, RebuildsTheExplorersMapFromItsStream) {
 }
 
 TEST(CmdReceive, ReadsStdinAndSkipsACorruptMessage) {
-  const Run& r = run();
+  const Recorded& r = recorded();
   const auto spans = link::split_messages(r.stream);
   ASSERT_GE(spans.size(), 2u);
   auto bad = r.stream;
@@ -147,7 +147,7 @@ TEST(CmdReceive, BadInputIsAClearError) {
   std::string out;
   EXPECT_EQ(receive("/nonexistent/stream.bin", &out), 1);
   EXPECT_NE(out.find("cannot open /nonexistent/stream.bin"), std::string::npos) << out;
-  const Run& r = run();
+  const Recorded& r = recorded();
   EXPECT_EQ(receive(r.dir + "/stream.bin --out " + r.dir + "/rx_box --box 1,2,3", &out), 1);
   EXPECT_NE(out.find("--box"), std::string::npos) << out;
 }

@@ -105,9 +105,10 @@ TEST(Explore, McgRunReducesEntropyWithoutCollision) {
   const ExploreRun run = run_explorer(explore::MapMode::Mcg, 30.0, 2);
   expect_explores(run, 30.0);
   EXPECT_GE(run.summary.keyframes, 2u);
-  // Every byte MCG sends is a keyframe message: about 200 components of 40 bytes each.
-  EXPECT_GT(run.summary.bytes_sent, run.summary.keyframes * 100 * 40);
-  EXPECT_LT(run.summary.bytes_sent, run.summary.keyframes * 250 * 40 + run.summary.keyframes * 512);
+  // Every byte MCG sends is a keyframe message in link format v2: about 200 components of 2 to 16
+  // bytes each (v1: 40).
+  EXPECT_GT(run.summary.bytes_sent, run.summary.keyframes * 100 * 2);
+  EXPECT_LT(run.summary.bytes_sent, run.summary.keyframes * 250 * 16 + run.summary.keyframes * 512);
 }
 
 TEST(Explore, OgRunReducesEntropyAndSendsMoreThanMcg) {

@@ -37,6 +37,7 @@ Recording record_run(onboard::MapMode mode, double duration_s) {
   config.onboard.mode = mode;
   config.duration_s = duration_s;
   config.after_complete = explore::AfterComplete::Continue;
+  config.link_version = link::kVersion;  // the ledger then counts the outbox's own (v1) bytes
   explore::Explorer explorer(runtime, world, world.starts.front(), config);
   Recording rec;
   explorer.set_observer({[&](const Frame& f) { rec.events.emplace_back(f); },
