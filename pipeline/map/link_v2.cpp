@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <numeric>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <tuple>
@@ -165,13 +166,15 @@ constexpr int kMaxFixpointRounds = 16;
 /// a decoded covariance that is not SPD in float32 (condition numbers near 1e7) gets its last
 /// conditional standard deviation raised by one step. This file is compiled without floating-point
 /// contraction (CMakeLists.txt), so the decoder computes bit for bit what this search saw and
-/// re-encoding a decoded message reproduces its codes. Throws LinkError(InvalidContent) if no such
-/// codes are found (no real component: a decoded covariance is SPD by construction in double).
+/// re-encoding a decoded message reproduces its codes. Without a fixpoint (condition numbers above
+/// about 1e5) the last codes that decode to a valid component are taken. Throws
+/// LinkError(InvalidContent) if there are none.
 ComponentCodes quantise_for_link(const GaussianComponent& c, const Eigen::Vector3d& origin, const Steps& s,
                                  const std::string& what) {
   ComponentCodes k;
   if (!v2::quantise(c, origin, s, k))
     fail(LinkError::Code::InvalidContent, what + ": a field is outside the range v2 codes (2^38 steps)");
+  std::optional<ComponentCodes> valid;
   for (int round = 0; round < kMaxFixpointRounds; ++round) {
     const GaussianComponent d = v2::dequantise(k, origin, s);
     for (float m : d.mean)
@@ -181,13 +184,17 @@ ComponentCodes quantise_for_link(const GaussianComponent& c, const Eigen::Vector
       ++k.log_sd[2];
       continue;
     }
+    valid = k;
     if (again.mean == k.mean && again.log_sd == k.log_sd && again.ratio == k.ratio) return k;
     // A code that the float32 covariance cannot hold (a thin, tilted component) can flip between two
     // neighbours: raising the thin standard deviation by a step improves the conditioning.
     if (round > 0) ++again.log_sd[2];
     k = again;
   }
-  fail(LinkError::Code::InvalidContent, what + ": no quantised covariance that decodes to itself (ill-conditioned)");
+  // Condition numbers above about 1e5: float32 cannot hold the covariance to a step; the codes
+  // decode to a valid component, a re-encoding may move one of them by a step.
+  if (valid) return *valid;
+  fail(LinkError::Code::InvalidContent, what + ": no quantised covariance that is SPD in float32");
 }
 
 /// Largest deviation of R^T R from I (Frobenius) of a decoded v2 rotation: float32 rounding of an
