@@ -101,8 +101,11 @@ TEST(LinkStream, ACorruptMessageIsSkippedWithItsOffsetAndCode) {
     EXPECT_EQ(e.offset, s.offsets[bad]);
     EXPECT_EQ(e.skipped, s.lengths[bad]);  // resumed at the next message's magic
     EXPECT_EQ(e.code, LinkError::Code::CrcMismatch);
-    for (std::size_t i = 0, j = 0; i < s.offsets.size(); ++i)
-      if (i != bad) EXPECT_EQ(got[j++].offset, s.offsets[i]);
+    for (std::size_t i = 0, j = 0; i < s.offsets.size(); ++i) {
+      if (i != bad) {
+        EXPECT_EQ(got[j++].offset, s.offsets[i]);
+      }
+    }
   }
 }
 
@@ -110,12 +113,16 @@ TEST(LinkStream, GarbageTruncationAndABadLengthAreSkipped) {
   const Stream s = make_stream();
   std::mt19937 rng(3);
   // Garbage before, between and after messages (bytes that cannot start a magic).
-  std::vector<std::uint8_t> bytes(37, 0x11);
+  std::vector<std::uint8_t> bytes;
+  auto append = [&](std::size_t from, std::size_t to) {
+    for (std::size_t i = from; i < to; ++i) bytes.push_back(s.bytes[i]);
+  };
+  bytes.resize(37, 0x11);
   const std::size_t first = bytes.size();
-  bytes.insert(bytes.end(), s.bytes.begin(), s.bytes.begin() + static_cast<std::ptrdiff_t>(s.offsets[2]));
-  bytes.insert(bytes.end(), 100, 0xEE);
-  bytes.insert(bytes.end(), s.bytes.begin() + static_cast<std::ptrdiff_t>(s.offsets[2]), s.bytes.end());
-  bytes.insert(bytes.end(), s.bytes.begin(), s.bytes.begin() + 20);  // a message cut after 20 bytes
+  append(0, s.offsets[2]);
+  bytes.resize(bytes.size() + 100, 0xEE);
+  append(s.offsets[2], s.bytes.size());
+  append(0, 20);  // a message cut after 20 bytes
   StreamReader reader;
   const auto got = read_all(reader, bytes, rng);
   ASSERT_EQ(got.size(), s.offsets.size());

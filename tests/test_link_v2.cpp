@@ -176,14 +176,14 @@ void expect_within_quanta(const Gmm& original, const Gmm& decoded, const Quantis
     const auto& c = decoded.components[best];
     for (int a = 0; a < 3; ++a) {
       const double ulp = std::abs(static_cast<double>(o.mean[a])) * 1.2e-7;  // float32 rounding of the decoded mean
-      EXPECT_LE(std::abs(static_cast<double>(c.mean[a]) - o.mean[a]), mean_step / 2 + 2 * ulp) << "mean axis " << a;
+      EXPECT_LE(std::abs(static_cast<double>(c.mean[a]) - static_cast<double>(o.mean[a])), mean_step / 2 + 2 * ulp) << "mean axis " << a;
     }
     const Fields fo = fields_of(o), fc = fields_of(c);
     for (int a = 0; a < 3; ++a) {
       EXPECT_LE(std::abs(fc.log_sd[a] - fo.log_sd[a]), sd_step * (0.5 + kFloatSlackSteps)) << "ln C_" << a << a;
       EXPECT_LE(std::abs(fc.ratio[a] - fo.ratio[a]), ratio_step * (0.5 + kFloatSlackSteps)) << "ratio " << a;
     }
-    EXPECT_LE(std::abs(static_cast<double>(c.weight) - o.weight / original_sum), std::ldexp(1.0, -q.weight_bits));
+    EXPECT_LE(std::abs(static_cast<double>(c.weight) - static_cast<double>(o.weight) / original_sum), std::ldexp(1.0, -q.weight_bits));
     EXPECT_GE(c.weight, 0.0f);
     EXPECT_LE(c.weight, 1.0f);
     const Eigen::Matrix3d S = c.cov_mat().cast<double>();
