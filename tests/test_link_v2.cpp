@@ -191,7 +191,9 @@ void expect_within_quanta(const Gmm& original, const Gmm& decoded, const Quantis
     EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S).eigenvalues().minCoeff(), 0.0);
     weight_sum += static_cast<double>(c.weight);
   }
-  if (!original.empty()) EXPECT_NEAR(weight_sum, 1.0, 1e-6);
+  if (!original.empty()) {
+    EXPECT_NEAR(weight_sum, 1.0, 1e-6);
+  }
 }
 
 TEST(LinkV2, EveryFieldWithinItsQuantumForSeveralSteps) {
