@@ -122,14 +122,14 @@ TEST(CmdReceive, ReadsStdinAndSkipsACorruptMessage) {
   }
   std::string out;
   ASSERT_EQ(receive("- --out " + r.dir + "/rx_bad --cloud-points 0 < " + path, &out), 0) << out;
-  EXPECT_NE(out.find("warning: skipped " + std::to_string(spans[1].size()) + " bytes at offset " + std::to_string(offset)),
-            std::string::npos)
-      << out;
+  EXPECT_NE(out.find("warning: skipped"), std::string::npos) << out;
+  EXPECT_NE(out.find("bytes at offset " + std::to_string(offset) + ": link: CRC mismatch"), std::string::npos) << out;
   const auto s = read_json(r.dir + "/rx_bad/summary.json");
   EXPECT_EQ(s["keyframes"].get<std::size_t>(), spans.size() - 1);
   ASSERT_EQ(s["errors"].size(), 1u);
   EXPECT_EQ(s["errors"][0]["offset"].get<std::size_t>(), offset);
   EXPECT_EQ(s["errors"][0]["code"], "CRC mismatch");
+  EXPECT_EQ(s["errors"][0]["skipped_bytes"].get<std::size_t>(), spans[1].size());
 }
 
 TEST(CmdReceive, FollowsAFifoWrittenByARunningExploration) {
