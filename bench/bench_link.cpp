@@ -1,4 +1,4 @@
-// Link formats on the same keyframes, one table (docs/map.md, "Link format v2"): bytes per
+// Link formats on the same keyframes, one table (docs/link.md): bytes per
 // component and encode/decode time per keyframe of
 //   v1                 10 float32 a component
 //   v1+zstd            each v1 message alone through zstd -19 (self-contained, as a message must be)
@@ -10,6 +10,7 @@
 // The keyframes: GMMX_LINK_MAP=FILE.gmmx (e.g. an exploration's map.gmmx), else synthetic-room fits
 // from 16 poses. Dictionaries are trained on the even keyframes and measured on the odd ones.
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -115,14 +116,44 @@ void BM_V2_Decode(benchmark::State& state) {
   run_decode(state, odd_messages(v2), [](const auto& m) { return link::decode_keyframe(m).occupied.size(); });
 }
 
-/// The map's keyframes through the novelty filter in order; sizes of the odd ones.
-void BM_V2Novelty_Encode(benchmark::State& state) {
-  const auto& ks = keyframes();
+/// The map's keyframes through the novelty filter in order.
+struct NoveltyRun {
   std::vector<Keyframe> sent;
-  link::NoveltyFilter filter({kNoveltyHellinger, 10.0});
-  for (const auto& k : ks) sent.push_back(filter.filter(k));
-  run_encode(state, [&](std::size_t i) { return link::encode_keyframe_v2(sent[i]).size(); });
-  state.counters["dropped"] = static_cast<double>(filter.dropped()) / static_cast<double>(filter.dropped() + filter.kept());
+  double dropped = 0.0;  ///< share of the components
+};
+const NoveltyRun& novelty_run() {
+  static const NoveltyRun r = [] {
+    NoveltyRun out;
+    link::NoveltyFilter filter({kNoveltyHellinger, 10.0});
+    for (const auto& k : keyframes()) out.sent.push_back(filter.filter(k));
+    out.dropped = static_cast<double>(filter.dropped()) / static_cast<double>(filter.dropped() + filter.kept());
+    return out;
+  }();
+  return r;
+}
+void BM_V2Novelty_Encode(benchmark::State& state) {
+  // Per iteration the filter and the encoder over every keyframe in order, as the link runs them;
+  // bytes of the odd keyframes per original component, time per keyframe.
+  const auto& ks = keyframes();
+  std::size_t bytes = 0, comps = 0;
+  for (auto _ : state) {
+    bytes = comps = 0;
+    link::NoveltyFilter filter({kNoveltyHellinger, 10.0});
+    for (std::size_t i = 0; i < ks.size(); ++i) {
+      const std::size_t n = link::encode_keyframe_v2(filter.filter(ks[i])).size();
+      if (i % 2 == 1) bytes += n, comps += components(ks[i]);
+    }
+  }
+  state.counters["B/component"] = static_cast<double>(bytes) / static_cast<double>(comps);
+  state.counters["B/keyframe"] = static_cast<double>(bytes) / static_cast<double>(ks.size() / 2);
+  state.counters["us/keyframe"] = benchmark::Counter(static_cast<double>(ks.size()) * 1e-6, benchmark::Counter::kIsIterationInvariantRate |
+                                                                                                 benchmark::Counter::kInvert);
+  state.counters["dropped"] = novelty_run().dropped;
+}
+void BM_V2Novelty_Decode(benchmark::State& state) {
+  std::vector<std::vector<std::uint8_t>> messages;
+  for (std::size_t i = 1; i < novelty_run().sent.size(); i += 2) messages.push_back(link::encode_keyframe_v2(novelty_run().sent[i]));
+  run_decode(state, messages, [](const auto& m) { return link::decode_keyframe(m).occupied.size(); });
 }
 
 #if defined(GMMX_HAVE_ZSTD)
@@ -138,8 +169,9 @@ std::vector<std::uint8_t> v2_codes(const Keyframe& original) {
     out.push_back(static_cast<std::uint8_t>(u));
     out.push_back(static_cast<std::uint8_t>(u >> 8));
   };
-  const link::v2::Steps steps = link::v2::Steps::of(link::Quantisation{});
+  const link::KeyframeCoding coding;
   for (const Gmm* g : {&k.occupied, &k.free}) {
+    const link::v2::Steps steps = link::v2::Steps::of(g == &k.occupied ? coding.occupied : coding.free);
     put16(static_cast<std::int64_t>(g->size()));
     std::array<std::int64_t, 3> previous{0, 0, 0};
     for (const auto& c : g->components) {
@@ -148,7 +180,7 @@ std::vector<std::uint8_t> v2_codes(const Keyframe& original) {
       for (std::size_t a = 0; a < 3; ++a) put16(codes.mean[a] - std::exchange(previous[a], codes.mean[a]));
       for (auto v : codes.log_sd) put16(v);
       for (auto v : codes.ratio) put16(v);
-      put16(std::llround(static_cast<double>(c.weight) * 4096.0));
+      put16(std::llround(std::ldexp(static_cast<double>(c.weight), steps.weight_bits)));
     }
   }
   return out;
@@ -232,6 +264,7 @@ BENCHMARK(BM_V2CodesZstdDict_Encode)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_V2_Encode)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_V2_Decode)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_V2Novelty_Encode)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_V2Novelty_Decode)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace gmmx

@@ -54,19 +54,21 @@ int receive(const std::string& args, std::string* out = nullptr) {
 }
 
 /// The received map against the explorer's onboard map: same keyframes, poses exact, each component
-/// within the default quantisation of an onboard one (means within half a 0.02 m step per axis).
+/// within the default quantisation of an onboard one (means within half a step per axis).
 void expect_same_map(const std::string& received_path, const std::string& onboard_path) {
   const auto rx = link::load_map(received_path);
   const auto onboard = link::load_map(onboard_path);
   ASSERT_EQ(rx.size(), onboard.size());
   ASSERT_GE(rx.size(), 2u);
-  const double half_step = 0.5 * static_cast<double>(static_cast<float>(link::Quantisation{}.mean_step_m)) + 1e-5;
   for (std::size_t i = 0; i < rx.size(); ++i) {
     EXPECT_EQ(rx[i].id, onboard[i].id);
     EXPECT_EQ(rx[i].T_W_S.translation(), onboard[i].T_W_S.translation());
     for (bool free : {false, true}) {
       const Gmm& a = free ? rx[i].free : rx[i].occupied;
       const Gmm& b = free ? onboard[i].free : onboard[i].occupied;
+      const link::KeyframeCoding coding;
+      const double half_step =
+          0.5 * static_cast<double>(static_cast<float>((free ? coding.free : coding.occupied).mean_step_m)) + 1e-5;
       EXPECT_EQ(a.support, b.support);
       EXPECT_LE(a.size(), b.size());  // components with identical codes are merged
       EXPECT_GE(a.size(), b.size() * 9 / 10);

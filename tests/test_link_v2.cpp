@@ -146,12 +146,13 @@ Keyframe shaped_keyframe(std::mt19937& rng, int mo, int mf) {
 
 struct Fields {
   Eigen::Vector3d log_sd;  ///< ln C_00, ln C_11, ln C_22
-  Eigen::Vector3d ratio;   ///< C_10 / C_11, C_20 / C_22, C_21 / C_22
+  Eigen::Vector3d ratio;   ///< C_10 / C'_11, C_20 / C'_22, C_21 / C'_22, C'_ii = max(C_ii, floor)
 };
 
-Fields fields_of(const GaussianComponent& c) {
+Fields fields_of(const GaussianComponent& c, double floor) {
   const Eigen::Matrix3d L = c.cov_mat().cast<double>().llt().matrixL();
-  return {{std::log(L(0, 0)), std::log(L(1, 1)), std::log(L(2, 2))}, {L(1, 0) / L(1, 1), L(2, 0) / L(2, 2), L(2, 1) / L(2, 2)}};
+  const double d11 = std::max(L(1, 1), floor), d22 = std::max(L(2, 2), floor);
+  return {{std::log(L(0, 0)), std::log(L(1, 1)), std::log(L(2, 2))}, {L(1, 0) / d11, L(2, 0) / d22, L(2, 1) / d22}};
 }
 
 /// Checks every decoded component against the original it came from (the nearest mean) within the
@@ -160,7 +161,7 @@ void expect_within_quanta(const Gmm& original, const Gmm& decoded, const Quantis
   ASSERT_EQ(decoded.size(), original.size());
   EXPECT_EQ(decoded.support, original.support);
   const double mean_step = static_cast<float>(q.mean_step_m), sd_step = static_cast<float>(q.log_sd_step),
-               ratio_step = static_cast<float>(q.ratio_step);
+               ratio_step = static_cast<float>(q.ratio_step), floor = static_cast<float>(q.ratio_floor_m);
   double weight_sum = 0.0, original_sum = 0.0;
   for (const auto& c : original.components) original_sum += static_cast<double>(c.weight);
   std::vector<bool> used(decoded.size(), false);
@@ -178,9 +179,10 @@ void expect_within_quanta(const Gmm& original, const Gmm& decoded, const Quantis
       const double ulp = std::abs(static_cast<double>(o.mean[a])) * 1.2e-7;  // float32 rounding of the decoded mean
       EXPECT_LE(std::abs(static_cast<double>(c.mean[a]) - static_cast<double>(o.mean[a])), mean_step / 2 + 2 * ulp) << "mean axis " << a;
     }
-    const Fields fo = fields_of(o), fc = fields_of(c);
+    const Fields fo = fields_of(o, floor), fc = fields_of(c, floor);
     for (int a = 0; a < 3; ++a) {
       EXPECT_LE(std::abs(fc.log_sd[a] - fo.log_sd[a]), sd_step * (0.5 + kFloatSlackSteps)) << "ln C_" << a << a;
+      // Each in its own unit max(C_ii, floor): the decoded ratio is the code times the step.
       EXPECT_LE(std::abs(fc.ratio[a] - fo.ratio[a]), ratio_step * (0.5 + kFloatSlackSteps)) << "ratio " << a;
     }
     EXPECT_LE(std::abs(static_cast<double>(c.weight) - static_cast<double>(o.weight) / original_sum), std::ldexp(1.0, -q.weight_bits));
@@ -198,7 +200,12 @@ void expect_within_quanta(const Gmm& original, const Gmm& decoded, const Quantis
 
 TEST(LinkV2, EveryFieldWithinItsQuantumForSeveralSteps) {
   std::mt19937 rng(7);
-  const Quantisation steps[] = {{}, {0.005, 0.01, 0.01, 16}, {0.1, 0.2, 0.2, 8}, {0.02, 0.05, 0.05, 12}};
+  const Quantisation steps[] = {{},
+                                {0.005, 0.01, 0.01, 16},
+                                {0.1, 0.2, 0.2, 8},
+                                {0.02, 0.05, 0.05, 12, 0.0},
+                                {0.05, 0.2, 0.2, 8, 0.05},
+                                {0.02, 0.05, 0.1, 10, 0.3}};
   for (const auto& q : steps) {
     for (int trial = 0; trial < 10; ++trial) {
       const Keyframe k = shaped_keyframe(rng, 1 + static_cast<int>(rng() % 150), static_cast<int>(rng() % 100));
@@ -243,12 +250,12 @@ TEST(LinkV2, RealFitIsSmallAndWithinQuanta) {
   const auto v1 = encode_keyframe(k);
   const auto v2 = encode_keyframe_v2(k);
   const Keyframe d = decode_keyframe(v2);
-  expect_within_quanta(k.occupied, d.occupied, Quantisation{});
-  expect_within_quanta(k.free, d.free, Quantisation{});
+  expect_within_quanta(k.occupied, d.occupied, KeyframeCoding{}.occupied);
+  expect_within_quanta(k.free, d.free, KeyframeCoding{}.free);
   EXPECT_EQ(encode_keyframe_v2(d), v2);
-  // At the default steps a component costs well under a quarter of v1's 40 bytes.
+  // At the default steps a component costs well under a sixth of v1's 40 bytes.
   const double per_component = static_cast<double>(v2.size()) / static_cast<double>(k.occupied.size() + k.free.size());
-  EXPECT_LT(per_component, 10.0) << v2.size() << " bytes";
+  EXPECT_LT(per_component, 6.5) << v2.size() << " bytes";
   std::printf("synthetic room: v1 %zu bytes, v2 %zu bytes (%.2f bytes a component)\n", v1.size(), v2.size(), per_component);
 }
 
@@ -306,6 +313,14 @@ TEST(LinkV2, RefusesWhatV1Refuses) {
   bad = {};
   bad.free.weight_bits = 30;
   EXPECT_THROW((void)encode_keyframe_v2(shaped_keyframe(rng, 3, 2), bad), std::invalid_argument);
+  bad = {};
+  bad.occupied.ratio_floor_m = -0.1;
+  try {
+    (void)encode_keyframe_v2(shaped_keyframe(rng, 3, 2), bad);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("ratio_floor_m"), std::string::npos) << e.what();
+  }
 }
 
 /// Re-seals a tampered message with a correct length and CRC, to reach the content checks behind it.
@@ -338,7 +353,7 @@ TEST(LinkV2Decoder, ErrorsHaveTheirCodes) {
   EXPECT_EQ(code(m), LinkError::Code::Truncated);
   // The weight bits of the occupied mixture out of range, CRC valid.
   m = good;
-  m[12 + 8 + 8 + 60 + 12] = 31;
+  m[12 + 8 + 8 + 60 + 16] = 31;
   reseal(m);
   EXPECT_EQ(code(m), LinkError::Code::InvalidContent);
   // A step that is not finite.
@@ -358,6 +373,54 @@ TEST(LinkV2Decoder, ErrorsHaveTheirCodes) {
   m.insert(m.end() - 4, 0x00);
   reseal(m);
   EXPECT_EQ(code(m), LinkError::Code::LengthMismatch);
+}
+
+/// The code a v2 keyframe message with bit `bit` of byte `i` flipped must be refused with: the
+/// header's checks in their order (peek_header, then the declared length against the bytes), then
+/// the CRC for everything behind the header.
+LinkError::Code expected_flip_code(const std::vector<std::uint8_t>& good, std::size_t i, int bit) {
+  if (i < 4) return LinkError::Code::BadMagic;
+  if (i < 6) return LinkError::Code::UnknownVersion;  // 2 with one bit flipped is never 1 or 2
+  if (i < 8) return LinkError::Code::UnknownKind;     // 0, 3, 5, ...: unknown, or not a keyframe in v2
+  if (i < 12) {
+    std::uint32_t length = 0;
+    std::memcpy(&length, good.data() + 8, 4);
+    length ^= std::uint32_t{1} << (8 * (i - 8) + static_cast<std::size_t>(bit));
+    if (length > kMaxMessageBytes) return LinkError::Code::Oversized;
+    if (length < kHeaderBytes + kCrcBytes) return LinkError::Code::LengthMismatch;
+    return length > good.size() ? LinkError::Code::Truncated : LinkError::Code::LengthMismatch;
+  }
+  return LinkError::Code::CrcMismatch;
+}
+
+TEST(LinkV2Decoder, EveryTruncationAndEverySingleBitFlipIsRefusedWithItsCode) {
+  rt::Runtime runtime(test::cpu_options(2));
+  const Frame frame = mapping::synthetic_scan();
+  const auto fit = mapping::fit_scan(runtime, frame, SensorModel{}, mapping::MappingConfig{});
+  std::mt19937 rng(15);
+  for (const auto& good : {encode_keyframe_v2(fit.keyframe(frame, 5)), encode_keyframe_v2(shaped_keyframe(rng, 9, 4))}) {
+    for (std::size_t n = 0; n < good.size(); ++n) {
+      const std::vector<std::uint8_t> cut(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(n));
+      try {
+        (void)decode_keyframe(cut);
+        ADD_FAILURE() << "decoded a message cut to " << n << " of " << good.size() << " bytes";
+      } catch (const LinkError& e) {
+        EXPECT_EQ(e.code(), LinkError::Code::Truncated) << n << ": " << e.what();
+      }
+    }
+    for (std::size_t i = 0; i < good.size(); ++i) {
+      for (int bit = 0; bit < 8; ++bit) {
+        auto bad = good;
+        bad[i] ^= static_cast<std::uint8_t>(1u << bit);
+        try {
+          (void)decode_keyframe(bad);
+          ADD_FAILURE() << "accepted a flip of byte " << i << " bit " << bit;
+        } catch (const LinkError& e) {
+          ASSERT_EQ(e.code(), expected_flip_code(good, i, bit)) << "byte " << i << " bit " << bit << ": " << e.what();
+        }
+      }
+    }
+  }
 }
 
 TEST(LinkV2Decoder, ResealedCorruptionIsRefusedOrDecodesToAValidCanonicalGmm) {

@@ -139,32 +139,38 @@ std::vector<std::uint8_t> encode(const Message& message);
 std::vector<std::uint8_t> encode(const Message& message, std::uint16_t version);
 
 /// How link format v2 quantises one GMM. Every step is stored in the message header (as f32; the
-/// encoder quantises with the f32 value), so a message decodes on its own. Error bounds per field:
-/// see keyframe_v2_error_bound() and docs/map.md.
+/// encoder quantises with the f32 value), so a message decodes on its own. Error bounds per field
+/// and the defaults' rate and distortion: docs/link.md.
 struct Quantisation {
   /// Means: integers times this step relative to the keyframe's sensor origin; error <= step / 2 per
-  /// axis. 0.02 m: a fifth of the finest evaluation voxel (0.1 m).
+  /// axis.
   double mean_step_m = 0.02;
   /// The covariance as its Cholesky factor C (Sigma = C C^T, C lower triangular): ln C_ii (the
   /// conditional standard deviations) in steps of this; error <= step / 2, i.e. within 2.5 % for 0.05.
   double log_sd_step = 0.05;
-  /// The off-diagonals C_ij (i > j) divided by their row's C_ii, in steps of this; error <= step / 2.
-  /// Relative to C_ii, so a thin component's tilt is kept as well as its thickness.
+  /// The off-diagonals C_ij (i > j) divided by max(C_ii, ratio_floor_m) (their row's conditional
+  /// standard deviation, at least the floor), in steps of this; error <= step / 2 in those units.
   double ratio_step = 0.05;
-  /// Weights as integers summing to 2^weight_bits exactly (largest-remainder apportionment of the
-  /// normalised weights); error < 2^-weight_bits. 12: a 5,000-point mixture's samples within ~1.2.
+  /// Weights as integers summing to 2^weight_bits exactly (cumulative rounding of the normalised
+  /// weights); error < 2^-weight_bits.
   int weight_bits = 12;
+  /// Below this conditional standard deviation (m) the off-diagonals are coded relative to the
+  /// floor instead of C_ii: the tilt of a component thinner than the floor is kept to
+  /// ratio_step / 2 * floor metres, not to a fraction of its thickness (0: always relative to C_ii).
+  double ratio_floor_m = 0.0;
 
   /// Throws std::invalid_argument naming the field: steps must be finite, mean_step_m in [1e-6, 10] m,
-  /// log_sd_step and ratio_step in [1e-4, 1], weight_bits in [4, 24].
+  /// log_sd_step and ratio_step in [1e-4, 1], ratio_floor_m in [0, 10] m, weight_bits in [4, 24].
   void validate() const;
   bool operator==(const Quantisation&) const = default;
 };
 
-/// The quantisation of a v2 keyframe message's two mixtures.
+/// The quantisation of a v2 keyframe message's two mixtures. The defaults are chosen for the
+/// evaluation's 0.2 m occupancy grid (docs/link.md: the rate-distortion sweep): means to 2.5 cm and
+/// shapes to 10 % for the surfaces; free space, whose samples only end free rays, coarser.
 struct KeyframeCoding {
-  Quantisation occupied;
-  Quantisation free;
+  Quantisation occupied{0.05, 0.2, 0.2, 8, 0.05};
+  Quantisation free{0.1, 0.3, 0.3, 6, 0.1};
   bool operator==(const KeyframeCoding&) const = default;
 };
 

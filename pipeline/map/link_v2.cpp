@@ -29,6 +29,7 @@ void Quantisation::validate() const {
   in(mean_step_m, kMinMeanStepM, kMaxMeanStepM, "mean_step_m");
   in(log_sd_step, kMinShapeStep, kMaxShapeStep, "log_sd_step");
   in(ratio_step, kMinShapeStep, kMaxShapeStep, "ratio_step");
+  in(ratio_floor_m, 0.0, kMaxRatioFloorM, "ratio_floor_m");
   if (weight_bits < kMinWeightBits || weight_bits > kMaxWeightBits)
     throw std::invalid_argument("Quantisation.weight_bits = " + std::to_string(weight_bits) + " is outside [" +
                                 std::to_string(kMinWeightBits) + ", " + std::to_string(kMaxWeightBits) + "]");
@@ -49,7 +50,8 @@ double f32_rounded(double x) {
 
 Steps Steps::of(const Quantisation& q) {
   // The encoder quantises with the f32 values the header carries, so the decoder's steps are the same.
-  return {f32_rounded(q.mean_step_m), f32_rounded(q.log_sd_step), f32_rounded(q.ratio_step), q.weight_bits};
+  return {f32_rounded(q.mean_step_m), f32_rounded(q.log_sd_step), f32_rounded(q.ratio_step), q.weight_bits,
+          f32_rounded(q.ratio_floor_m)};
 }
 
 bool cholesky(const GaussianComponent& c, std::array<double, 6>& L) {
@@ -89,9 +91,10 @@ bool scaled_fields(const GaussianComponent& c, const Eigen::Vector3d& origin, co
   x[3] = std::log(L[0]) / s.log_sd;
   x[4] = std::log(L[2]) / s.log_sd;
   x[5] = std::log(L[5]) / s.log_sd;
-  x[6] = L[1] / L[2] / s.ratio;  // C10 / C11
-  x[7] = L[3] / L[5] / s.ratio;  // C20 / C22
-  x[8] = L[4] / L[5] / s.ratio;  // C21 / C22
+  const double d11 = std::max(L[2], s.ratio_floor_m), d22 = std::max(L[5], s.ratio_floor_m);
+  x[6] = L[1] / d11 / s.ratio;  // C10 / C'11
+  x[7] = L[3] / d22 / s.ratio;  // C20 / C'22
+  x[8] = L[4] / d22 / s.ratio;  // C21 / C'22
   for (double v : x)
     if (!(std::abs(v) < kMaxCodeMagnitude)) return false;
   return true;
@@ -115,9 +118,10 @@ GaussianComponent dequantise(const ComponentCodes& k, const Eigen::Vector3d& ori
   const double c00 = std::exp(static_cast<double>(k.log_sd[0]) * s.log_sd);
   const double c11 = std::exp(static_cast<double>(k.log_sd[1]) * s.log_sd);
   const double c22 = std::exp(static_cast<double>(k.log_sd[2]) * s.log_sd);
-  const double c10 = static_cast<double>(k.ratio[0]) * s.ratio * c11;
-  const double c20 = static_cast<double>(k.ratio[1]) * s.ratio * c22;
-  const double c21 = static_cast<double>(k.ratio[2]) * s.ratio * c22;
+  const double d11 = std::max(c11, s.ratio_floor_m), d22 = std::max(c22, s.ratio_floor_m);
+  const double c10 = static_cast<double>(k.ratio[0]) * s.ratio * d11;
+  const double c20 = static_cast<double>(k.ratio[1]) * s.ratio * d22;
+  const double c21 = static_cast<double>(k.ratio[2]) * s.ratio * d22;
   // Sigma = C C^T with C = [[c00, 0, 0], [c10, c11, 0], [c20, c21, c22]].
   c.cov[0] = static_cast<float>(c00 * c00);
   c.cov[1] = static_cast<float>(c10 * c00);
@@ -320,6 +324,7 @@ void write_coding(Writer& w, const PreparedGmm& p) {
   w.f32(static_cast<float>(p.steps.mean_m));
   w.f32(static_cast<float>(p.steps.log_sd));
   w.f32(static_cast<float>(p.steps.ratio));
+  w.f32(static_cast<float>(p.steps.ratio_floor_m));
   put_u8(w, static_cast<std::uint8_t>(p.steps.weight_bits));
   put_varint(w, p.gmm->support);
   put_varint(w, p.codes.size());
@@ -352,11 +357,11 @@ struct GmmHeader {
 GmmHeader read_coding(std::span<const std::uint8_t> body, std::size_t& pos, const char* which) {
   Reader fixed(body, pos);
   GmmHeader h;
-  const float mean = fixed.f32(), log_sd = fixed.f32(), ratio = fixed.f32();
+  const float mean = fixed.f32(), log_sd = fixed.f32(), ratio = fixed.f32(), floor = fixed.f32();
   pos = fixed.pos();
   if (pos >= body.size()) fail(LinkError::Code::Truncated, std::string(which) + " weight bits run past the message");
   const int bits = body[pos++];
-  Quantisation q{mean, log_sd, ratio, bits};
+  Quantisation q{mean, log_sd, ratio, bits, floor};
   try {
     q.validate();
   } catch (const std::invalid_argument& e) {
@@ -463,7 +468,7 @@ Keyframe decode_keyframe_v2_body(Reader& r, std::span<const std::uint8_t> body, 
   const GmmHeader ho = read_coding(body, pos, "occupied");
   const GmmHeader hf = read_coding(body, pos, "free");
   if (coding) {
-    auto back = [](const Steps& s) { return Quantisation{s.mean_m, s.log_sd, s.ratio, s.weight_bits}; };
+    auto back = [](const Steps& s) { return Quantisation{s.mean_m, s.log_sd, s.ratio, s.weight_bits, s.ratio_floor_m}; };
     *coding = {back(ho.steps), back(hf.steps)};
   }
   const auto stream = body.subspan(pos);

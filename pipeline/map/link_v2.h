@@ -17,10 +17,11 @@ namespace gmmx::link {
 
 inline constexpr double kMinMeanStepM = 1e-6, kMaxMeanStepM = 10.0;
 inline constexpr double kMinShapeStep = 1e-4, kMaxShapeStep = 1.0;
+inline constexpr double kMaxRatioFloorM = 10.0;
 inline constexpr int kMinWeightBits = 4, kMaxWeightBits = 24;
 /// Bytes of a v2 keyframe message besides the component stream, at most (varints at their longest
-/// are 10 + 3 bytes a mixture; typically 126 in all).
-inline constexpr std::size_t kV2FixedBytes = kHeaderBytes + 8 + 8 + 60 + 2 * (13 + 10 + 3) + kCrcBytes;
+/// are 10 + 3 bytes a mixture; typically 134 in all).
+inline constexpr std::size_t kV2FixedBytes = kHeaderBytes + 8 + 8 + 60 + 2 * (17 + 10 + 3) + kCrcBytes;
 
 namespace v2 {
 
@@ -28,7 +29,7 @@ namespace v2 {
 inline constexpr double kMaxCodeMagnitude = 1099511627776.0 / 4.0;  // 2^38
 /// Largest |ln C_ii| decoded: standard deviations in [1e-9, 1e9] m.
 inline constexpr double kMaxLogSd = 20.8;
-/// Largest |C_ij / C_ii| decoded (keeps every covariance entry finite in float32).
+/// Largest |C_ij / C'_ii| decoded (keeps every covariance entry finite in float32).
 inline constexpr double kMaxRatio = 1e6;
 
 /// The steps in use (the header's f32 values, widened).
@@ -37,6 +38,7 @@ struct Steps {
   double log_sd = 0.05;
   double ratio = 0.05;
   int weight_bits = 12;
+  double ratio_floor_m = 0.0;
   static Steps of(const Quantisation& q);
 };
 
@@ -44,7 +46,7 @@ struct Steps {
 struct ComponentCodes {
   std::array<std::int64_t, 3> mean{};    ///< (mean - origin) / mean_m, rounded
   std::array<std::int64_t, 3> log_sd{};  ///< ln C_00, ln C_11, ln C_22 over log_sd, rounded
-  std::array<std::int64_t, 3> ratio{};   ///< C_10 / C_11, C_20 / C_22, C_21 / C_22 over ratio, rounded
+  std::array<std::int64_t, 3> ratio{};   ///< C_10 / C'_11, C_20 / C'_22, C_21 / C'_22 over ratio, rounded (C'_ii = max(C_ii, floor))
   std::int64_t weight_units = 0;         ///< weight * 2^weight_bits (cumulative rounding)
   std::uint64_t morton = 0;              ///< of the mean codes (21 bits an axis, biased by 2^20, clamped)
 };
@@ -53,7 +55,7 @@ struct ComponentCodes {
 /// unless it is positive definite.
 bool cholesky(const GaussianComponent& c, std::array<double, 6>& L);
 /// The fields in units of their steps, before rounding: mean x, y, z, ln C_00, ln C_11, ln C_22,
-/// C_10 / C_11, C_20 / C_22, C_21 / C_22. False for a covariance that is not SPD or a field beyond
+/// C_10 / C'_11, C_20 / C'_22, C_21 / C'_22 (C'_ii = max(C_ii, ratio_floor_m)). False for a covariance that is not SPD or a field beyond
 /// kMaxCodeMagnitude steps.
 bool scaled_fields(const GaussianComponent& c, const Eigen::Vector3d& origin, const Steps& steps, std::array<double, 9>& x);
 /// Nearest codes of mean and covariance (not the weight): scaled_fields rounded.

@@ -1,6 +1,6 @@
 // Writes the seed corpus of fuzz_link_v2 (tests/fuzz/corpus/link_v2/): v2 keyframe messages from the
 // real encoder (a range-coded stream cannot be written by hand), each exercising another branch:
-// empty mixtures, one component, default and fine steps, thin and rotated covariances.
+// empty mixtures, one component, default, fine and floored steps, thin and rotated covariances.
 //   build/fuzz/make_link_v2_corpus tests/fuzz/corpus/link_v2
 #include <cmath>
 #include <cstdio>
@@ -61,5 +61,9 @@ int main(int argc, char** argv) {
   put(argv[1], "one.msg", encode_keyframe_v2(keyframe(1, 0, 2)));
   put(argv[1], "default.msg", encode_keyframe_v2(keyframe(20, 10, 3)));
   put(argv[1], "fine.msg", encode_keyframe_v2(keyframe(30, 30, 4), fine));
+  gmmx::link::KeyframeCoding floored;  // off-diagonals relative to a floor on the thin sides
+  floored.occupied = {0.05, 0.2, 0.2, 8, 0.05};
+  floored.free = {0.1, 0.3, 0.3, 6, 0.1};
+  put(argv[1], "floor.msg", encode_keyframe_v2(keyframe(40, 20, 5), floored));
   return 0;
 }
