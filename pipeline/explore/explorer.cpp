@@ -15,6 +15,7 @@
 #include <tbb/task_group.h>
 
 #include "pipeline/io/input_limits.h"
+#include "pipeline/explore/link_quality.h"
 #include "pipeline/sim/reachable.h"
 
 #include "runtime/timer.h"
@@ -208,6 +209,9 @@ struct Explorer::State {
   link::LinkQueue link_queue{cfg.link_rate_bps};
   link::BaseStation station;
   std::vector<LinkRecord> link_log;
+  std::vector<double> behind_s;          ///< base-station lag at each metrics sample (link_summary)
+  nlohmann::json link_quality;           ///< score_link's result (null until then)
+  std::shared_ptr<const CellSet> reachable;
   std::string method;
   Eigen::Vector3d home = Eigen::Vector3d::Zero();
 
@@ -239,7 +243,8 @@ struct Explorer::State {
     q.resolution_m = cfg.onboard.grid.resolution_m;
     sim::Reachable r = sim::reachable_cached(runtime, world.mesh, q);
     summary.reachable_m3 = r.volume_m3;
-    entropy.set_region(std::make_shared<const CellSet>(std::move(r.cells)));
+    reachable = std::make_shared<const CellSet>(std::move(r.cells));
+    entropy.set_region(reachable);
   }
 
   /// The evaluation's metrics grid sees every raw scan. When the onboard module traced this one into
@@ -316,6 +321,11 @@ struct Explorer::State {
     auto quantile = [&](double q) {
       return latency.empty() ? -1.0 : latency[static_cast<std::size_t>(std::floor(q * static_cast<double>(latency.size() - 1)))];
     };
+    std::vector<double> behind = behind_s;
+    std::sort(behind.begin(), behind.end());
+    auto behind_quantile = [&](double q) {
+      return behind.empty() ? 0.0 : behind[static_cast<std::size_t>(std::floor(q * static_cast<double>(behind.size() - 1)))];
+    };
     return {{"keyframe_version", cfg.link_version},
             {"novelty_max_hellinger", cfg.link_novelty.max_hellinger},
             {"novelty_dropped_components", novelty.dropped()},
@@ -328,11 +338,36 @@ struct Explorer::State {
             {"keyframe_latency_p50_s", quantile(0.5)},
             {"keyframe_latency_p95_s", quantile(0.95)},
             {"keyframe_latency_max_s", latency.empty() ? -1.0 : latency.back()},
+            {"base_station_behind_p50_s", behind_quantile(0.5)},
+            {"base_station_behind_p95_s", behind_quantile(0.95)},
+            {"base_station_behind_max_s", behind.empty() ? 0.0 : behind.back()},
             {"base_station_keyframes", station.map().size()},
-            {"base_station_components", station.map().component_count()}};
+            {"base_station_components", station.map().component_count()},
+            {"quality", link_quality}};
+  }
+
+  /// With cfg.link_quality: the onboard map (what link format v1 delivers) and the base station's
+  /// map scored against the world (link_quality.h) into summary.json's link.quality.
+  void score_link() {
+    if (!cfg.link_quality || robot.gmm_map().empty()) return;
+    rt::ScopedTimer timer(&runtime.profiler(), "metrics.link_quality");
+    const OccupancyTruth truth =
+        occupancy_truth(runtime, world.mesh, *cfg.bounds, home.cast<float>(), cfg.onboard.grid.resolution_m, reachable);
+    const GmmMap* maps[] = {&robot.gmm_map(), &station.map()};
+    const auto q = map_quality(runtime, truth, maps, cfg.seed);
+    link_quality = {{"onboard", to_json(q[0])}, {"base_station", to_json(q[1])}};
   }
 
   void record_metrics() {
+    // How far behind the base station's map is: the time since the oldest keyframe still on the
+    // link was sent (0 when every keyframe sent has arrived).
+    double behind = 0.0;
+    for (const auto& r : link_log)
+      if (r.kind == MessageKind::Keyframe && r.delivered_t < 0.0) {
+        behind = t - r.sent_t;
+        break;
+      }
+    behind_s.push_back(behind);
     MetricsSample m;
     m.t = t;
     m.entropy_nats = entropy.entropy_nats();
@@ -517,6 +552,7 @@ RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const P
   while (s_->step()) {
   }
   if (s_->last_metrics_t < s_->t) s_->record_metrics();  // the final state always has a row
+  s_->score_link();
   const RunSummary summary =
       s_->finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count());
   if (recorder) recorder->summary(summary);
@@ -635,6 +671,7 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
     tasks.wait();
   });
   if (s.last_metrics_t < s.t) s.record_metrics();
+  s.score_link();
   const RunSummary summary = s.finish(std::chrono::duration<double>(Clock::now() - wall0).count());
   if (recorder) recorder->summary(summary);
   s.recorder = nullptr;

@@ -86,6 +86,9 @@ struct ExplorerConfig {
   /// Capacity of the link in bit/s (0: unlimited, every message arrives when sent): the queue of
   /// link_rate.h. The base station's map is built from what arrived.
   double link_rate_bps = 0.0;
+  /// At the end of an MCG run, score the base station's map and the onboard map against the world
+  /// (link_quality.h; two reconstructions over the bounds) into summary.json's link.quality.
+  bool link_quality = false;
 
   /// Throws std::invalid_argument naming the offending field.
   void validate() const;

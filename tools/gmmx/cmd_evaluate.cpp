@@ -1,6 +1,7 @@
 // gmmx evaluate: the Section VI campaign. Both methods, several start poses, N trials each, run as
-// parallel `gmmx explore` processes; then the windowed vs windowless AUC study and the report
-// (tools/scripts/report.py: markdown + plots with the paper's figures beside gmmx's).
+// parallel `gmmx explore` processes; then the windowed vs windowless AUC study, the link's
+// rate-distortion sweep (pipeline/explore/link_quality.h) and the report (tools/scripts/report.py:
+// markdown + plots with the paper's figures beside gmmx's; tools/scripts/plot_rd.py).
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -15,6 +16,7 @@
 #include <sstream>
 
 #include "pipeline/explore/auc_study.h"
+#include "pipeline/explore/link_quality.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "pipeline/sim/lidar.h"
 #include "pipeline/sim/ray_caster.h"
@@ -38,7 +40,49 @@ struct EvaluateArgs {
   std::uint64_t seed = 1;
   bool skip_auc = false;
   std::string after_complete = "continue";
+  /// The rate-distortion sweep: v2 codings separated by ';' (link_quality.h's parse_coding).
+  std::string rd_codings =
+      "0.02,0.05,0.05,12;0.05,0.2,0.2,8;0.05,0.2,0.2,8,0.05;0.05,0.2,0.2,8,0.05/0.1,0.3,0.3,6,0.1;"
+      "0.1,0.3,0.3,6,0.1;0.1,0.4,0.4,6,0.1;0.2,0.5,0.5,5,0.2";
+  std::string rd_map;  ///< default: the first MCG trial's map.gmmx
+  bool rd_only = false;
+  bool skip_rd = false;
 };
+
+/// The rate-distortion sweep of one map: DIR/rate_distortion.json and its plot.
+void rate_distortion_sweep(rt::Runtime& runtime, const sim::World& world, const EvaluateArgs& args) {
+  namespace fs = std::filesystem;
+  const std::string map = args.rd_map.empty() ? (fs::path(args.out) / "trials" / "mcg-s0-t0" / "map.gmmx").string() : args.rd_map;
+  if (!fs::exists(map)) {
+    std::fprintf(stderr, "gmmx: rate-distortion sweep skipped (%s not found)\n", map.c_str());
+    return;
+  }
+  std::vector<link::KeyframeCoding> codings;
+  {
+    std::stringstream ss(args.rd_codings);
+    std::string c;
+    while (std::getline(ss, c, ';'))
+      if (!c.empty()) codings.push_back(explore::parse_coding(c));
+  }
+  const auto keyframes = link::load_map(map);
+  // The trials' truth: the world's bounds, the free space reachable from the first start.
+  const explore::OccupancyTruth truth =
+      explore::occupancy_truth(runtime, world.mesh, world.bounds, world.starts.front().position_m.cast<float>(), 0.2f);
+  const auto rows = explore::rate_distortion(runtime, truth, keyframes, codings, args.seed);
+  nlohmann::json j = {{"map", map}, {"keyframes", keyframes.size()}, {"rows", explore::to_json(rows)}};
+  io::write_file_bytes((fs::path(args.out) / "rate_distortion.json").string(), j.dump(2) + "\n");
+  std::printf("rate-distortion sweep of %s (%zu keyframes): bits a component, AUC against the world, entropy reduction\n",
+              map.c_str(), keyframes.size());
+  for (std::size_t r = 0; r < rows.size(); ++r)
+    std::printf("  %-40s %6.2f bits  AUC %.4f  %.4g nats  (%zu bytes)\n",
+                r == 0 ? "v1" : explore::to_string(rows[r].coding).c_str(), rows[r].bits_per_component, rows[r].quality.auc,
+                rows[r].quality.entropy_reduction_nats, rows[r].bytes);
+  const std::string script = scripts_dir() + "/plot_rd.py";
+  if (fs::exists(script) && fs::exists("/usr/bin/python3")) {
+    const std::string cmd = "/usr/bin/python3 '" + script + "' '" + args.out + "'";
+    if ((std::fflush(stdout), std::system(cmd.c_str())) != 0) std::fprintf(stderr, "gmmx: the rate-distortion plot failed\n");
+  }
+}
 
 std::string self_exe() {
   std::error_code ec;
@@ -80,6 +124,13 @@ const Command kEvaluate{
                      "so entropy and bytes compare at the same time)")
           ->check(CLI::IsMember({"stop", "return", "continue"}))
           ->capture_default_str();
+      sub.add_option("--rd-codings", args->rd_codings,
+                     "link v2 codings of the rate-distortion sweep, ';'-separated: mean_m,log_sd,ratio,weight_bits[,floor_m] "
+                     "for both mixtures or OCC/FREE (docs/link.md)")
+          ->capture_default_str();
+      sub.add_option("--rd-map", args->rd_map, "map of the sweep (default: DIR/trials/mcg-s0-t0/map.gmmx)");
+      sub.add_flag("--rd-only", args->rd_only, "only the rate-distortion sweep, on the trials already in --out (or --rd-map)");
+      sub.add_flag("--skip-rd", args->skip_rd, "skip the rate-distortion sweep");
       return [args, &globals] {
         namespace fs = std::filesystem;
         rt::Runtime runtime(globals.runtime_options());
@@ -98,6 +149,11 @@ const Command kEvaluate{
               throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg or og)");
         }
         if (modes.empty()) throw std::invalid_argument("--modes: no method given");
+        if (args->rd_only) {
+          fs::create_directories(args->out);
+          rate_distortion_sweep(runtime, world, *args);
+          return 0;
+        }
         const int budget = runtime.threads().threads();
         const int jobs = args->jobs > 0 ? args->jobs : budget;
         const int threads_per_trial = std::max(1, budget / jobs);
@@ -161,6 +217,7 @@ const Command kEvaluate{
             std::printf("  %.1f m: AUC windowed %.4f, windowless %.4f\n", static_cast<double>(row.resolution_m),
                         row.auc_windowed, row.auc_windowless);
         }
+        if (!args->skip_rd) rate_distortion_sweep(runtime, world, *args);
         const std::string script = scripts_dir() + "/report.py";
         if (fs::exists(script) && fs::exists("/usr/bin/python3")) {
           const std::string cmd = "/usr/bin/python3 '" + script + "' '" + args->out + "'";

@@ -12,6 +12,7 @@
 
 #include "pipeline/config/config_fields.h"
 #include "pipeline/explore/explorer.h"
+#include "pipeline/explore/link_quality.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "pipeline/map/gmm_sampling.h"
 #include "tools/gmmx/cli.h"
@@ -76,6 +77,8 @@ struct ExploreArgs {
   double link_rate_bps = 0.0;
   double link_novelty = 0.0;
   std::string link_out;
+  std::string link_coding;
+  bool link_quality = false;
 };
 
 void write_outputs(const explore::Explorer& ex, const RunRecorder& recorder, const ExploreArgs& args,
@@ -182,6 +185,11 @@ const Command kExplore{
                      "drop components within this Hellinger distance of one already sent (0: off; docs/map.md)")
           ->check(CLI::Range(0.0, 1.0))
           ->capture_default_str();
+      sub.add_option("--link-coding", args->link_coding,
+                     "v2 quantisation: mean_m,log_sd,ratio,weight_bits[,ratio_floor_m] for both mixtures, or OCC/FREE "
+                     "(default: docs/link.md)");
+      sub.add_flag("--link-quality", args->link_quality,
+                   "at the end, score the base station's map and the onboard map against the world (summary.json link.quality)");
       sub.add_option("--link-out", args->link_out,
                      "write every message as it arrives to this file or FIFO (`gmmx receive` reads it; a FIFO blocks until "
                      "its reader opens it)");
@@ -205,6 +213,8 @@ const Command kExplore{
         if (given("--link")) config.link_version = args->link == "v1" ? link::kVersion : link::kVersion2;
         if (given("--link-rate")) config.link_rate_bps = args->link_rate_bps;
         if (given("--link-novelty")) config.link_novelty.max_hellinger = args->link_novelty;
+        if (given("--link-coding")) config.link_coding = explore::parse_coding(args->link_coding);
+        if (args->link_quality) config.link_quality = true;
         args->seed = config.seed;  // the world and the map cloud use the run's seed too
 
         rt::Runtime runtime(globals.runtime_options());
@@ -276,6 +286,13 @@ const Command kExplore{
                       ls.at("keyframe_latency_p50_s").get<double>(), ls.at("keyframe_latency_p95_s").get<double>(),
                       human_bytes(static_cast<double>(ls.at("bytes_queued_at_end").get<std::uint64_t>())).c_str());
         std::printf("\n");
+        if (args->link_rate_bps > 0.0)
+          std::printf("  base station behind by p50 %.1f s, p95 %.1f s (time since the oldest keyframe still on the link was sent)\n",
+                      ls.at("base_station_behind_p50_s").get<double>(), ls.at("base_station_behind_p95_s").get<double>());
+        if (const auto& q = ls.at("quality"); q.is_object())
+          std::printf("  against the world: onboard (v1) AUC %.4f, entropy reduction %.4g nats; base station AUC %.4f, %.4g nats\n",
+                      q.at("onboard").at("auc").get<double>(), q.at("onboard").at("entropy_reduction_nats").get<double>(),
+                      q.at("base_station").at("auc").get<double>(), q.at("base_station").at("entropy_reduction_nats").get<double>());
         std::printf("  collisions %d, minimum clearance %.2f m, plans %llu (%llu without a feasible action)%s\n",
                     summary.collisions, summary.min_clearance_m, static_cast<unsigned long long>(summary.plans),
                     static_cast<unsigned long long>(summary.plans_stopped), summary.stopped_early ? ", stopped early" : "");
