@@ -95,7 +95,7 @@ TEST(CmdReceive, RebuildsTheExplorersMapFromItsStream) {
   EXPECT_EQ(s["bytes_received"], run_summary["bytes_sent"]);  // MCG sends keyframes only
   EXPECT_TRUE(s["errors"].empty());
   // The received (quantised) map's occupancy ranks the onboard map's reconstruction well; the AUC
-  // includes resampling noise (canonical order draws other samples): 0.954 on subt-west 1500 s.
+  // includes resampling noise (canonical order draws other samples).
   EXPECT_GT(s["compare"]["auc"].get<double>(), 0.9);
   EXPECT_EQ(s["compare"]["keyframes"], s["keyframes"]);
   ASSERT_EQ(s["messages"].size(), 1u);

@@ -231,6 +231,7 @@ struct Explorer::State {
   RunRecorder* recorder = nullptr;
   const std::function<void(const Progress&)>* progress = nullptr;
   ExplorerObserver observer;
+  std::function<void(const link::QueuedMessage&)> delivery_observer;
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
@@ -298,9 +299,9 @@ struct Explorer::State {
       r.message = link::decode(d.bytes);
       r.bytes = std::move(d.bytes);
       station.receive(r);
-      if (observer.delivered) {
+      if (delivery_observer) {
         d.bytes = std::move(r.bytes);
-        observer.delivered(d);
+        delivery_observer(d);
       }
     }
   }
@@ -544,6 +545,9 @@ Explorer::~Explorer() = default;
 
 bool Explorer::step() { return s_->step(); }
 void Explorer::set_observer(ExplorerObserver observer) { s_->observer = std::move(observer); }
+void Explorer::set_delivery_observer(std::function<void(const link::QueuedMessage&)> delivered) {
+  s_->delivery_observer = std::move(delivered);
+}
 
 RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const Progress&)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();

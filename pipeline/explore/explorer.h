@@ -112,8 +112,6 @@ struct ExplorerObserver {
   std::function<void(const Frame&)> frame;  ///< each simulated frame, before the onboard module sees it
   /// each adopted planning round: the state it planned from and its result
   std::function<void(const planner::State&, const planner::PlanResult&)> plan;
-  /// each message as it arrives at the base station (delivered_t set), in arrival order
-  std::function<void(const link::QueuedMessage&)> delivered;
 };
 
 /// One message on the link, for link.csv: when it was sent and arrived, its kind, version and size.
@@ -151,6 +149,8 @@ class Explorer {
   /// One sensor tick of step mode (exposed for tests). Returns false once the run is over.
   bool step();
   void set_observer(ExplorerObserver observer);
+  /// Called with each message as it arrives at the base station (delivered_t set), in arrival order.
+  void set_delivery_observer(std::function<void(const link::QueuedMessage&)> delivered);
 
   double time_s() const;
   const onboard::Onboard& onboard() const;

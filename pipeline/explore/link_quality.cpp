@@ -59,17 +59,15 @@ std::vector<MapQuality> map_quality(rt::Runtime& runtime, const OccupancyTruth& 
     const std::size_t n = v.spec.cell_count();
     MapQuality q;
     q.components = maps[m]->component_count();
-    double entropy = 0.0;
+    // N ln 2 - H: an unknown cell contributes ln 2 to both, so only the known cells are summed.
+    double known_entropy = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
-      if (!v.known(i)) {
-        entropy += std::log(2.0);
-        continue;
-      }
+      if (!v.known(i)) continue;
       ++q.known_cells;
       const double p = static_cast<double>(v.probability(i));
-      if (p > 0.0 && p < 1.0) entropy -= p * std::log(p) + (1.0 - p) * std::log(1.0 - p);
+      if (p > 0.0 && p < 1.0) known_entropy -= p * std::log(p) + (1.0 - p) * std::log(1.0 - p);
     }
-    q.entropy_reduction_nats = static_cast<double>(n) * std::log(2.0) - entropy;
+    q.entropy_reduction_nats = static_cast<double>(q.known_cells) * std::log(2.0) - known_entropy;
     if (m == 0) {
       for (std::size_t i = 0; i < n; ++i) {
         if (!v.known(i)) continue;

@@ -166,10 +166,11 @@ struct Quantisation {
 };
 
 /// The quantisation of a v2 keyframe message's two mixtures. The defaults are chosen for the
-/// evaluation's 0.2 m occupancy grid (docs/link.md: the rate-distortion sweep): means to 2.5 cm and
-/// shapes to 10 % for the surfaces; free space, whose samples only end free rays, coarser.
+/// evaluation's 0.2 m occupancy grid (docs/link.md: the rate-distortion sweep): the surfaces' means
+/// to 1 cm (a thin component's samples move across cell faces with its mean), their shapes to 15 %;
+/// free space, whose samples only end free rays, coarser.
 struct KeyframeCoding {
-  Quantisation occupied{0.05, 0.2, 0.2, 8, 0.05};
+  Quantisation occupied{0.02, 0.3, 0.3, 8, 0.05};
   Quantisation free{0.1, 0.3, 0.3, 6, 0.1};
   bool operator==(const KeyframeCoding&) const = default;
 };

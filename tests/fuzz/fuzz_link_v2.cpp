@@ -1,7 +1,10 @@
 // Link format v2 keyframe messages (pipeline/map/link.h): the input as given and re-sealed (version
 // 2, kind keyframe, length and CRC fixed up) so mutations reach the range-coded component stream.
 // Whatever decodes must be a valid GMM (the decoder's checks) whose re-encoding with the message's
-// own quantisation decodes to the same keyframe and re-encodes to the same bytes.
+// own quantisation decodes again, to the same id, pose and supports; when that re-encoding decodes
+// to the same components (the codes were the encoder's fixpoint, as every encoder-written message's
+// are), re-encoding is byte-stable. Codes that are not a fixpoint (a fuzzer writes them; an encoder
+// does not) decode to a valid GMM whose re-encoding holds the encoder's codes for it instead.
 #include <cstring>
 #include <vector>
 
@@ -11,8 +14,10 @@
 namespace {
 
 bool same(const gmmx::Gmm& a, const gmmx::Gmm& b) {
+  // memcmp of an empty vector's data() (null) is undefined: compare only when there is something.
   return a.support == b.support && a.components.size() == b.components.size() &&
-         std::memcmp(a.components.data(), b.components.data(), a.components.size() * sizeof(gmmx::GaussianComponent)) == 0;
+         (a.components.empty() ||
+          std::memcmp(a.components.data(), b.components.data(), a.components.size() * sizeof(gmmx::GaussianComponent)) == 0);
 }
 
 void decode_and_reencode(std::span<const std::uint8_t> bytes) {
@@ -23,9 +28,12 @@ void decode_and_reencode(std::span<const std::uint8_t> bytes) {
     const auto coding = link::keyframe_coding(bytes);
     const auto again = link::encode_keyframe_v2(k, coding);
     const Keyframe k2 = link::decode_keyframe(again);
-    fuzz::require(k2.id == k.id && same(k2.occupied, k.occupied) && same(k2.free, k.free),
-                  "a decoded v2 keyframe re-encodes to a message that decodes to it");
-    fuzz::require(link::encode_keyframe_v2(k2, coding) == again, "re-encoding is stable");
+    fuzz::require(k2.id == k.id && k2.T_W_S.matrix() == k.T_W_S.matrix() && k2.occupied.support == k.occupied.support &&
+                      k2.free.support == k.free.support && k2.occupied.size() <= k.occupied.size() &&
+                      k2.free.size() <= k.free.size(),
+                  "a decoded v2 keyframe re-encodes to a message that decodes to its id, pose and supports");
+    if (same(k2.occupied, k.occupied) && same(k2.free, k.free))
+      fuzz::require(link::encode_keyframe_v2(k2, coding) == again, "re-encoding a fixpoint is stable");
   } catch (const gmmx::link::LinkError&) {
   }
 }

@@ -41,9 +41,10 @@ struct EvaluateArgs {
   bool skip_auc = false;
   std::string after_complete = "continue";
   /// The rate-distortion sweep: v2 codings separated by ';' (link_quality.h's parse_coding).
+  /// From near-lossless through the default (the third) to the occupied means at 5 and 10 cm.
   std::string rd_codings =
-      "0.02,0.05,0.05,12;0.05,0.2,0.2,8;0.05,0.2,0.2,8,0.05;0.05,0.2,0.2,8,0.05/0.1,0.3,0.3,6,0.1;"
-      "0.1,0.3,0.3,6,0.1;0.1,0.4,0.4,6,0.1;0.2,0.5,0.5,5,0.2";
+      "0.001,0.01,0.01,16;0.02,0.05,0.05,12;0.02,0.3,0.3,8,0.05/0.1,0.3,0.3,6,0.1;0.025,0.3,0.3,8,0.05/0.1,0.3,0.3,6,0.1;"
+      "0.03,0.2,0.2,8,0.05/0.1,0.3,0.3,6,0.1;0.05,0.2,0.2,8,0.05/0.1,0.3,0.3,6,0.1;0.05,0.2,0.2,8;0.1,0.3,0.3,6,0.1";
   std::string rd_map;  ///< default: the first MCG trial's map.gmmx
   bool rd_only = false;
   bool skip_rd = false;

@@ -241,11 +241,10 @@ const Command kExplore{
         if (!args->link_out.empty()) {
           link_out.reset(std::fopen(args->link_out.c_str(), "wb"));
           if (!link_out) throw std::runtime_error("--link-out: cannot open " + args->link_out + " for writing");
-          explorer.set_observer({{}, {}, [&](const link::QueuedMessage& m) {
-                                   if (std::fwrite(m.bytes.data(), 1, m.bytes.size(), link_out.get()) != m.bytes.size() ||
-                                       std::fflush(link_out.get()) != 0)
-                                     throw std::runtime_error("--link-out: writing " + args->link_out + " failed");
-                                 }});
+          explorer.set_delivery_observer([&](const link::QueuedMessage& m) {
+            if (std::fwrite(m.bytes.data(), 1, m.bytes.size(), link_out.get()) != m.bytes.size() || std::fflush(link_out.get()) != 0)
+              throw std::runtime_error("--link-out: writing " + args->link_out + " failed");
+          });
         }
         RunRecorder recorder(args->out);
         io::write_file_bytes((std::filesystem::path(args->out) / "config.json").string(), config::dump(explorer.config()));
