@@ -15,6 +15,7 @@
 #include <tbb/task_group.h>
 
 #include "pipeline/io/input_limits.h"
+#include "pipeline/explore/link_quality.h"
 #include "pipeline/sim/reachable.h"
 
 #include "runtime/timer.h"
@@ -80,6 +81,13 @@ void ExplorerConfig::validate() const {
     throw std::invalid_argument("ExplorerConfig.bounds must be finite and non-empty");
   if (after_complete == AfterComplete::Return && onboard.planner.global_frontiers.mode == planner::GlobalFrontierMode::Off)
     throw std::invalid_argument("--after-complete return needs the global frontier memory (--global-frontiers off given)");
+  if (link_version != link::kVersion && link_version != link::kVersion2)
+    throw std::invalid_argument("ExplorerConfig.link_version must be 1 or 2, not " + std::to_string(link_version));
+  link_novelty.validate();
+  link_coding.occupied.validate();
+  link_coding.free.validate();
+  if (!(std::isfinite(link_rate_bps) && link_rate_bps >= 0.0))
+    throw std::invalid_argument("ExplorerConfig.link_rate_bps must be >= 0 and finite (0: unlimited)");
   lidar.validate();
 }
 
@@ -197,6 +205,13 @@ struct Explorer::State {
   EntropyGrid entropy;
   onboard::Onboard robot;
   Ledger ledger;
+  link::NoveltyFilter novelty{cfg.link_novelty};
+  link::LinkQueue link_queue{cfg.link_rate_bps};
+  link::BaseStation station;
+  std::vector<LinkRecord> link_log;
+  std::vector<double> behind_s;          ///< base-station lag at each metrics sample (link_summary)
+  nlohmann::json link_quality;           ///< score_link's result (null until then)
+  std::shared_ptr<const CellSet> reachable;
   std::string method;
   Eigen::Vector3d home = Eigen::Vector3d::Zero();
 
@@ -216,6 +231,7 @@ struct Explorer::State {
   RunRecorder* recorder = nullptr;
   const std::function<void(const Progress&)>* progress = nullptr;
   ExplorerObserver observer;
+  std::function<void(const link::QueuedMessage&)> delivery_observer;
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
@@ -228,7 +244,8 @@ struct Explorer::State {
     q.resolution_m = cfg.onboard.grid.resolution_m;
     sim::Reachable r = sim::reachable_cached(runtime, world.mesh, q);
     summary.reachable_m3 = r.volume_m3;
-    entropy.set_region(std::make_shared<const CellSet>(std::move(r.cells)));
+    reachable = std::make_shared<const CellSet>(std::move(r.cells));
+    entropy.set_region(reachable);
   }
 
   /// The evaluation's metrics grid sees every raw scan. When the onboard module traced this one into
@@ -262,12 +279,96 @@ struct Explorer::State {
       if (summary.time_to_coverage_s[i] < 0.0 && c >= RunSummary::kCoverageLevels[i]) summary.time_to_coverage_s[i] = t;
   }
 
-  /// The robot's transmissions since the last tick go on the link (the ledger counts them).
+  /// The robot's transmissions since the last tick go on the link in the configured format (the
+  /// ledger counts them as sent); what the link delivers by now reaches the base station.
   void send_outbox() {
-    for (const auto& m : robot.take_outbox()) ledger.record(method, m.bytes, m.t);
+    for (auto& m : robot.take_outbox()) {
+      std::vector<std::uint8_t> bytes = std::move(m.bytes);
+      if (m.kind == MessageKind::Keyframe && (cfg.link_version == link::kVersion2 || cfg.link_novelty.max_hellinger > 0.0)) {
+        const Keyframe sent = novelty.filter(link::decode_keyframe(bytes));
+        bytes = cfg.link_version == link::kVersion2 ? link::encode_keyframe_v2(sent, cfg.link_coding) : link::encode_keyframe(sent);
+      }
+      ledger.record(method, bytes, m.t);
+      link_log.push_back({m.t, -1.0, m.kind, link::peek_header(bytes).version, m.id, bytes.size()});
+      link_queue.push(m.kind, m.id, m.t, std::move(bytes));
+    }
+    for (auto& d : link_queue.advance(t)) {
+      link_log[d.sequence].delivered_t = d.delivered_t;
+      link::Received r;
+      r.header = link::peek_header(d.bytes);
+      r.message = link::decode(d.bytes);
+      r.bytes = std::move(d.bytes);
+      station.receive(r);
+      if (delivery_observer) {
+        d.bytes = std::move(r.bytes);
+        delivery_observer(d);
+      }
+    }
+  }
+
+  /// summary.json's "link": format, rate, bytes sent and delivered, keyframe latency (arrival - sending).
+  nlohmann::json link_summary() const {
+    std::vector<double> latency;
+    std::uint64_t delivered = 0, queued = 0;
+    for (const auto& r : link_log) {
+      if (r.delivered_t < 0.0) {
+        queued += r.bytes;
+        continue;
+      }
+      delivered += r.bytes;
+      if (r.kind == MessageKind::Keyframe) latency.push_back(r.delivered_t - r.sent_t);
+    }
+    std::sort(latency.begin(), latency.end());
+    auto quantile = [&](double q) {
+      return latency.empty() ? -1.0 : latency[static_cast<std::size_t>(std::floor(q * static_cast<double>(latency.size() - 1)))];
+    };
+    std::vector<double> behind = behind_s;
+    std::sort(behind.begin(), behind.end());
+    auto behind_quantile = [&](double q) {
+      return behind.empty() ? 0.0 : behind[static_cast<std::size_t>(std::floor(q * static_cast<double>(behind.size() - 1)))];
+    };
+    return {{"keyframe_version", cfg.link_version},
+            {"novelty_max_hellinger", cfg.link_novelty.max_hellinger},
+            {"novelty_dropped_components", novelty.dropped()},
+            {"rate_bps", cfg.link_rate_bps},
+            {"bytes_sent", ledger.total_bytes(method)},
+            {"bytes_delivered", delivered},
+            {"bytes_queued_at_end", queued},
+            {"mean_rate_bps", t > 0.0 ? 8.0 * static_cast<double>(ledger.total_bytes(method)) / t : 0.0},
+            {"keyframes_delivered", latency.size()},
+            {"keyframe_latency_p50_s", quantile(0.5)},
+            {"keyframe_latency_p95_s", quantile(0.95)},
+            {"keyframe_latency_max_s", latency.empty() ? -1.0 : latency.back()},
+            {"base_station_behind_p50_s", behind_quantile(0.5)},
+            {"base_station_behind_p95_s", behind_quantile(0.95)},
+            {"base_station_behind_max_s", behind.empty() ? 0.0 : behind.back()},
+            {"base_station_keyframes", station.map().size()},
+            {"base_station_components", station.map().component_count()},
+            {"quality", link_quality}};
+  }
+
+  /// With cfg.link_quality: the onboard map (what link format v1 delivers) and the base station's
+  /// map scored against the world (link_quality.h) into summary.json's link.quality.
+  void score_link() {
+    if (!cfg.link_quality || robot.gmm_map().empty()) return;
+    rt::ScopedTimer timer(&runtime.profiler(), "metrics.link_quality");
+    const OccupancyTruth truth =
+        occupancy_truth(runtime, world.mesh, *cfg.bounds, home.cast<float>(), cfg.onboard.grid.resolution_m, reachable);
+    const GmmMap* maps[] = {&robot.gmm_map(), &station.map()};
+    const auto q = map_quality(runtime, truth, maps, cfg.seed);
+    link_quality = {{"onboard", to_json(q[0])}, {"base_station", to_json(q[1])}};
   }
 
   void record_metrics() {
+    // How far behind the base station's map is: the time since the oldest keyframe still on the
+    // link was sent (0 when every keyframe sent has arrived).
+    double behind = 0.0;
+    for (const auto& r : link_log)
+      if (r.kind == MessageKind::Keyframe && r.delivered_t < 0.0) {
+        behind = t - r.sent_t;
+        break;
+      }
+    behind_s.push_back(behind);
     MetricsSample m;
     m.t = t;
     m.entropy_nats = entropy.entropy_nats();
@@ -426,6 +527,7 @@ struct Explorer::State {
     s.entropy_end_nats = entropy.entropy_nats();
     s.explored_m3 = entropy.explored_volume_m3();
     s.keyframes = robot.gmm_map().size();
+    s.link = link_summary();
     s.after_complete = to_string(cfg.after_complete);
     s.wall_s = wall_s;
     s.stage_profile = nlohmann::json::array();
@@ -443,6 +545,9 @@ Explorer::~Explorer() = default;
 
 bool Explorer::step() { return s_->step(); }
 void Explorer::set_observer(ExplorerObserver observer) { s_->observer = std::move(observer); }
+void Explorer::set_delivery_observer(std::function<void(const link::QueuedMessage&)> delivered) {
+  s_->delivery_observer = std::move(delivered);
+}
 
 RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const Progress&)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();
@@ -451,6 +556,7 @@ RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const P
   while (s_->step()) {
   }
   if (s_->last_metrics_t < s_->t) s_->record_metrics();  // the final state always has a row
+  s_->score_link();
   const RunSummary summary =
       s_->finish(std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count());
   if (recorder) recorder->summary(summary);
@@ -569,6 +675,7 @@ RunSummary Explorer::run_realtime(RunRecorder* recorder, const std::function<voi
     tasks.wait();
   });
   if (s.last_metrics_t < s.t) s.record_metrics();
+  s.score_link();
   const RunSummary summary = s.finish(std::chrono::duration<double>(Clock::now() - wall0).count());
   if (recorder) recorder->summary(summary);
   s.recorder = nullptr;
@@ -583,6 +690,8 @@ const OgMap& Explorer::og_map() const { return s_->robot.og_map(); }
 const LocalGrid& Explorer::local_grid() const { return s_->robot.local_grid(); }
 const EntropyGrid& Explorer::entropy_grid() const { return s_->entropy; }
 const Ledger& Explorer::ledger() const { return s_->ledger; }
+const link::BaseStation& Explorer::base_station() const { return s_->station; }
+const std::vector<LinkRecord>& Explorer::link_log() const { return s_->link_log; }
 const ExplorerConfig& Explorer::config() const { return s_->cfg; }
 const Box& Explorer::bounds() const { return *s_->cfg.bounds; }
 RunSummary Explorer::summary() const { return s_->finish(0.0); }

@@ -56,6 +56,8 @@ namespace gmmx::link {
 
 inline constexpr std::uint32_t kMagic = 0x4C584D47u;  ///< "GMXL" read as a little-endian u32
 inline constexpr std::uint16_t kVersion = 1;
+/// Link format v2: quantised, entropy-coded keyframes (kind 1 only; docs/map.md, "Link format v2").
+inline constexpr std::uint16_t kVersion2 = 2;
 inline constexpr std::size_t kHeaderBytes = 12;
 inline constexpr std::size_t kCrcBytes = 4;
 /// Largest message accepted (and produced): 64 MiB, far above a keyframe (200 components = 8 KB) or
@@ -131,6 +133,54 @@ std::vector<std::uint8_t> encode_keyframe(const Keyframe& keyframe);
 std::vector<std::uint8_t> encode_changeset(const OgChangeset& changeset);
 std::vector<std::uint8_t> encode_raw_scan(const RawScan& scan);
 std::vector<std::uint8_t> encode(const Message& message);
+/// `message` in link format `version` (kVersion or kVersion2; v2 has keyframes only and codes them
+/// with the default KeyframeCoding). Throws std::invalid_argument for another version, LinkError as
+/// the encoders.
+std::vector<std::uint8_t> encode(const Message& message, std::uint16_t version);
+
+/// How link format v2 quantises one GMM. Every step is stored in the message header (as f32; the
+/// encoder quantises with the f32 value), so a message decodes on its own. Error bounds per field
+/// and the defaults' rate and distortion: docs/link.md.
+struct Quantisation {
+  /// Means: integers times this step relative to the keyframe's sensor origin; error <= step / 2 per
+  /// axis.
+  double mean_step_m = 0.02;
+  /// The covariance as its Cholesky factor C (Sigma = C C^T, C lower triangular): ln C_ii (the
+  /// conditional standard deviations) in steps of this; error <= step / 2, i.e. within 2.5 % for 0.05.
+  double log_sd_step = 0.05;
+  /// The off-diagonals C_ij (i > j) divided by max(C_ii, ratio_floor_m) (their row's conditional
+  /// standard deviation, at least the floor), in steps of this; error <= step / 2 in those units.
+  double ratio_step = 0.05;
+  /// Weights as integers summing to 2^weight_bits exactly (cumulative rounding of the normalised
+  /// weights); error < 2^-weight_bits.
+  int weight_bits = 12;
+  /// Below this conditional standard deviation (m) the off-diagonals are coded relative to the
+  /// floor instead of C_ii: the tilt of a component thinner than the floor is kept to
+  /// ratio_step / 2 * floor metres, not to a fraction of its thickness (0: always relative to C_ii).
+  double ratio_floor_m = 0.0;
+
+  /// Throws std::invalid_argument naming the field: steps must be finite, mean_step_m in [1e-6, 10] m,
+  /// log_sd_step and ratio_step in [1e-4, 1], ratio_floor_m in [0, 10] m, weight_bits in [4, 24].
+  void validate() const;
+  bool operator==(const Quantisation&) const = default;
+};
+
+/// The quantisation of a v2 keyframe message's two mixtures. The defaults are chosen for the
+/// evaluation's 0.2 m occupancy grid (docs/link.md: the rate-distortion sweep): the surfaces' means
+/// to 1 cm (a thin component's samples move across cell faces with its mean), their shapes to 15 %;
+/// free space, whose samples only end free rays, coarser.
+struct KeyframeCoding {
+  Quantisation occupied{0.02, 0.3, 0.3, 8, 0.05};
+  Quantisation free{0.1, 0.3, 0.3, 6, 0.1};
+  bool operator==(const KeyframeCoding&) const = default;
+};
+
+/// Link format v2 keyframe message (docs/map.md): the same content as v1, quantised as `coding`
+/// says, components in canonical (Morton) order, entropy-coded. Throws LinkError(InvalidContent) for
+/// content v1 refuses too, std::invalid_argument for an invalid coding.
+std::vector<std::uint8_t> encode_keyframe_v2(const Keyframe& keyframe, const KeyframeCoding& coding = {});
+/// The quantisation stored in a v2 keyframe message (checks the header and the CRC; LinkError).
+KeyframeCoding keyframe_coding(std::span<const std::uint8_t> bytes);
 
 /// Size encode_keyframe would produce, without encoding (for accounting). Likewise the others.
 std::size_t keyframe_message_bytes(std::size_t occupied_components, std::size_t free_components);
