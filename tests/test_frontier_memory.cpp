@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <set>
 #include <stdexcept>
 #include <string>
@@ -136,8 +137,9 @@ TEST(FrontierMemory, FrontiersAreFreeCellsWithAnUnknownFaceNeighbourBothInsideTh
 
 bool passable(std::uint8_t s) { return s == FrontierMemory::kFree || s == FrontierMemory::kMixed; }
 
-/// Reference geodesic distance: Bellman-Ford relaxation to a fixed point over the same graph.
-std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor) {
+/// Reference geodesic distance from `sources` (spec().linear() indices): Bellman-Ford relaxation to
+/// a fixed point over the same graph.
+std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor, const std::vector<std::size_t>& sources) {
   const GridSpec& s = m.spec();
   const auto st = dense_states(m);
   const std::size_t n = s.cell_count();
@@ -151,7 +153,7 @@ std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor) 
     return false;
   };
   std::vector<double> d(n, std::numeric_limits<double>::infinity());
-  for (std::size_t f : m.frontiers()) d[f] = 0.0;
+  for (std::size_t f : sources) d[f] = 0.0;
   for (bool changed = true; changed;) {
     changed = false;
     for (int z = 0; z < s.dims.z(); ++z)
@@ -174,6 +176,11 @@ std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor) 
         }
   }
   return d;
+}
+
+/// From every live frontier.
+std::vector<double> brute_distance(const FrontierMemory& m, double wall_factor) {
+  return brute_distance(m, wall_factor, m.frontiers());
 }
 
 TEST(FrontierMemory, GeodesicDistanceMatchesBruteForceRelaxation) {
@@ -230,6 +237,42 @@ TEST(FrontierMemory, GeodesicDistanceMatchesBruteForceRelaxation) {
   }
 }
 
+TEST(FrontierMemory, NearestFrontierIsOneAtTheBruteForceMinimumDistance) {
+  // The nearest-frontier planner's target: for start cells in free space, the frontier the memory
+  // names must be live and as far from the start (its own single-source reference distance) as the
+  // nearest of all frontiers (the multi-source reference); ties may name any of the nearest.
+  int checked = 0;
+  for (const std::uint32_t seed : {21u, 22u, 23u}) {
+    FrontierMemory m;
+    const TestGrid a = random_grid(seed, {-4.9f, -3.9f, -1.9f});
+    m.update(a.view(), kBounds);
+    const GridSpec& s = m.spec();
+    const auto st = dense_states(m);
+    const std::vector<double> ref = brute_distance(m, m.config().wall_cost_factor);
+    const std::vector<std::size_t> live = m.frontiers();
+    int here = 0;
+    for (std::uint32_t q = 0; q < 400 && here < 12; ++q) {
+      const std::size_t i = philox_u32(seed + 100, q) % s.cell_count();
+      if (st[i] != FrontierMemory::kFree || !std::isfinite(ref[i]) || ref[i] < 1.0) continue;
+      const Eigen::Vector3i c = s.cell_coords(i);
+      const float d = m.distance_at({s.center_of(c.x(), c.y(), c.z())})[0];
+      ASSERT_NEAR(d, ref[i], 1e-4 * (1.0 + ref[i]));
+      const std::optional<Eigen::Vector3i> f = m.nearest_frontier();
+      ASSERT_TRUE(f.has_value());
+      const std::size_t fi = s.linear(f->x(), f->y(), f->z());
+      ASSERT_TRUE(std::binary_search(live.begin(), live.end(), fi)) << "not a live frontier";
+      const std::vector<double> from_f = brute_distance(m, m.config().wall_cost_factor, {fi});
+      EXPECT_NEAR(from_f[i], ref[i], 1e-4 * (1.0 + ref[i])) << "seed " << seed << " query " << q;
+      ++here;
+    }
+    checked += here;
+    // Nothing reachable: no nearest frontier.
+    m.distance_at({{100.0f, 0.0f, 0.0f}});
+    EXPECT_FALSE(m.nearest_frontier().has_value());
+  }
+  EXPECT_GE(checked, 30);
+}
+
 TEST(FrontierMemory, FrontiersTheVehicleStaysNearAreGivenUpAndDroppedFromTheLocalMask) {
   FrontierMemoryConfig cfg;
   cfg.give_up_rounds = 3;
@@ -271,6 +314,66 @@ TEST(FrontierMemory, FrontiersTheVehicleStaysNearAreGivenUpAndDroppedFromTheLoca
                           std::find(near.begin(), near.end(), s.linear(c.x(), c.y(), c.z())) != near.end();
         EXPECT_EQ(mask[a.spec.linear(x, y, z)], dead ? 0 : 1);
       }
+}
+
+TEST(FrontierMemory, ObservabilityRuleGivesUpFrontiersLongInViewAndKeepsTheOthers) {
+  // A known room x in [-4, 4), y in [-3, 3), z in [-1, 1) walled in, with unknown space beyond a
+  // doorway in its +x wall (y in [-0.6, 0.6)) and a closet behind the -y wall whose door is shut.
+  TestGrid g({60, 50, 20}, {-6.0f, -5.0f, -2.0f}, 0.2f);
+  g.fill(CellClass::Occupied);
+  g.paint({-4.0f, -3.0f, -1.0f}, {4.0f, 3.0f, 1.0f}, CellClass::Free);
+  g.paint({4.0f, -0.6f, -1.0f}, {6.0f, 0.6f, 1.0f}, CellClass::Unknown);   // beyond the doorway
+  g.paint({-1.0f, -5.0f, -1.0f}, {1.0f, -3.4f, 1.0f}, CellClass::Free);    // the closet, seen earlier ...
+  g.paint({-1.0f, -4.2f, -1.0f}, {1.0f, -3.4f, 1.0f}, CellClass::Unknown); // ... its near part not
+  const Box bounds = g.box();
+  FrontierMemoryConfig cfg;
+  cfg.view_give_up_rounds = 4;
+  cfg.give_up_radius_m = 0.0;  // the radius rule out of the way
+  FrontierMemory m(cfg);
+  m.update(g.view(), bounds);
+  const GridSpec& s = m.spec();
+  auto centre = [&](std::size_t f) {
+    const Eigen::Vector3i c = s.cell_coords(f);
+    return s.center_of(c.x(), c.y(), c.z());
+  };
+  const std::vector<std::size_t> all = m.frontiers();
+  ASSERT_FALSE(all.empty());
+  // The vehicle at (0.5, 0, 0): every frontier by the doorway (x ~ 3.8) is about 3.3 m away, inside
+  // 5 m and within +-15 deg; those in the closet, 4.4 m away, lie behind its occupied wall.
+  const Eigen::Vector3f p(0.5f, 0.0f, 0.0f);
+  std::vector<std::size_t> expect_kept;
+  for (std::size_t f : all) {
+    const Eigen::Vector3f c = centre(f);
+    const Eigen::Vector3f d = c - p;
+    const bool level = std::abs(d.z()) - 0.2f <= d.head<2>().norm() * std::tan(0.2617994f);
+    const bool doorway = c.x() > 3.0f;
+    EXPECT_EQ(m.in_view(p, s.cell_coords(f)), doorway && level && d.norm() <= 5.0f) << c.transpose();
+    if (!(doorway && level && d.norm() <= 5.0f)) expect_kept.push_back(f);
+  }
+  EXPECT_LT(expect_kept.size(), all.size());
+  for (std::size_t f : all) {
+    if (centre(f).y() < -3.0f) {
+      EXPECT_FALSE(m.in_view(p, s.cell_coords(f))) << "behind the wall: " << centre(f).transpose();
+    }
+  }
+  // Steeply below the vehicle (1.5 m down, 0.8 m off): outside the +-15 deg; 5.5 m away: out of range.
+  EXPECT_FALSE(m.in_view({3.0f, 0.0f, 0.8f}, s.cell_of({3.8f, 0.0f, -0.6f})));
+  EXPECT_TRUE(m.in_view({3.0f, 0.0f, -0.6f}, s.cell_of({3.8f, 0.0f, -0.6f})));
+  EXPECT_FALSE(m.in_view({-1.7f, 0.0f, 0.2f}, s.cell_of({3.8f, 0.0f, 0.2f})));
+  for (int r = 0; r < 3; ++r) m.note_position(p);
+  EXPECT_EQ(m.given_up_count(), 0u) << "three views of four";
+  m.note_position(p);
+  EXPECT_EQ(m.frontiers(), expect_kept);
+  EXPECT_EQ(m.given_up_count(), all.size() - expect_kept.size());
+  // Off: nothing is given up however often a frontier is in view.
+  FrontierMemoryConfig off = cfg;
+  off.view_give_up_rounds = 0;
+  FrontierMemory o(off);
+  o.update(g.view(), bounds);
+  for (int r = 0; r < 50; ++r) o.note_position(p);
+  EXPECT_EQ(o.given_up_count(), 0u);
+  cfg.view_give_up_rounds = -1;
+  EXPECT_THROW(FrontierMemory{cfg}, std::invalid_argument);
 }
 
 TEST(FrontierMemory, StallRuleGivesUpTheFrontierTheVehicleMakesNoProgressToward) {
@@ -373,10 +476,11 @@ TEST(FrontierMemory, SparseMatchesTheDenseReferenceOverRandomFoldsWithGiveUps) {
   struct Variant {
     bool horizontal_only, in_margin;
     double margin_z_m, wall_factor;
+    int view_rounds;
   };
   std::size_t given_up = 0, finite = 0, finite_home = 0;
   std::uint32_t seed = 100;
-  for (const Variant v : {Variant{true, false, 0.0, 3.0}, Variant{false, false, 0.8, 1.0}, Variant{true, true, 0.4, 3.0}}) {
+  for (const Variant v : {Variant{true, false, 0.0, 3.0, 0}, Variant{false, false, 0.8, 1.0, 3}, Variant{true, true, 0.4, 3.0, 2}}) {
     FrontierMemoryConfig cfg;
     cfg.horizontal_only = v.horizontal_only;
     cfg.frontiers_in_margin = v.in_margin;
@@ -385,6 +489,8 @@ TEST(FrontierMemory, SparseMatchesTheDenseReferenceOverRandomFoldsWithGiveUps) {
     cfg.give_up_rounds = 2;
     cfg.give_up_radius_m = 1.0;
     cfg.stall_rounds = 3;
+    cfg.view_give_up_rounds = v.view_rounds;
+    cfg.view_range_m = 3.0;
     FrontierMemory m(cfg);
     reference::DenseFrontierMemory d(cfg);
     // The vehicle: a random walk inside the bounds.

@@ -2,6 +2,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <stdexcept>
 #include <vector>
 
 #include <Random123/philox.h>
@@ -101,6 +102,54 @@ TEST(Planner, TurnsTowardUnknownSpaceInAKnownCorridor) {
     EXPECT_GT(feasible, 3);
     EXPECT_LT(feasible, 67);  // the vertical and the long turning primitives hit the floor, ceiling or walls
   }
+}
+
+/// A walled passage along x (y, z in [-1.2, 1.2) x [-1, 1)) known free over x in [-6, 6), with
+/// unknown space beyond both ends: frontiers at x = -6 and x = 6.
+TestGrid open_ended_passage() {
+  TestGrid g({80, 30, 20}, {-8.0f, -3.0f, -2.0f}, 0.2f);
+  g.fill(CellClass::Occupied);
+  g.paint({-8.0f, -1.2f, -1.0f}, {8.0f, 1.2f, 1.0f}, CellClass::Unknown);
+  g.paint({-6.0f, -1.2f, -1.0f}, {6.0f, 1.2f, 1.0f}, CellClass::Free);
+  return g;
+}
+
+TEST(Planner, NearestFrontierHeadsForTheCloserEndAndScoresProgressAlone) {
+  auto runtime = cpu_runtime();
+  const TestGrid g = open_ended_passage();
+  for (const double x0 : {-2.0, 2.0}) {
+    PlannerConfig cfg;
+    cfg.objective = PlannerObjective::NearestFrontier;
+    Planner planner(runtime, cfg);
+    // Facing +x in both cases: from x0 = -2 the nearer end (4 m) is behind the vehicle.
+    const State start = State::hover({x0, 0.0, 0.0}, 0.0);
+    const PlanResult r = planner.plan(g.view(), g.box(), start);
+    ASSERT_FALSE(r.stopped);
+    ASSERT_TRUE(r.global_frontier);
+    ASSERT_TRUE(r.target_frontier.has_value());
+    const double side = x0 < 0.0 ? -1.0 : 1.0;
+    // The nearer end's frontier cells lie in the last coarse column of the known passage.
+    EXPECT_GT(side * static_cast<double>(r.target_frontier->x()), 5.5) << "target " << r.target_frontier->transpose();
+    EXPECT_NEAR(r.start_frontier_distance_m, 6.0 - std::abs(x0), 0.8);
+    const auto& best = r.scores[static_cast<std::size_t>(r.chosen)];
+    EXPECT_GT(best.frontier_reward_m, 0.0);
+    for (const auto& sc : r.scores) {
+      EXPECT_EQ(sc.information_nats, 0.0) << "CSQMI is not computed";
+      if (!sc.feasible) continue;
+      EXPECT_EQ(sc.objective, sc.frontier_reward_m);
+      EXPECT_LE(sc.objective, best.objective);
+    }
+    const Eigen::Vector3d end = r.trajectory.at(r.trajectory.duration_s()).position;
+    EXPECT_GT(side * (end.x() - x0), 0.0) << "moves toward the nearer end";
+  }
+  // The baseline needs the memory's reachable distances.
+  PlannerConfig bad;
+  bad.objective = PlannerObjective::NearestFrontier;
+  bad.global_frontiers.mode = GlobalFrontierMode::Off;
+  EXPECT_THROW(Planner(runtime, bad), std::invalid_argument);
+  EXPECT_EQ(parse_planner_objective("nearest-frontier"), PlannerObjective::NearestFrontier);
+  EXPECT_EQ(to_string(parse_planner_objective("csqmi")), "csqmi");
+  EXPECT_THROW(parse_planner_objective("yamauchi"), std::invalid_argument);
 }
 
 /// The SubT trap (subt-west, start 2: 1400 s of hovering): a known passage running along x whose

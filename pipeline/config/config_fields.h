@@ -50,6 +50,8 @@ GMMX_CONFIG_ENUM(planner::FrontierMetric, 2, {planner::FrontierMetric::Euclidean
                  {planner::FrontierMetric::Geodesic, "geodesic"});
 GMMX_CONFIG_ENUM(planner::GlobalFrontierMode, 3, {planner::GlobalFrontierMode::Off, "off"},
                  {planner::GlobalFrontierMode::Fallback, "fallback"}, {planner::GlobalFrontierMode::Always, "always"});
+GMMX_CONFIG_ENUM(planner::PlannerObjective, 2, {planner::PlannerObjective::Csqmi, "csqmi"},
+                 {planner::PlannerObjective::NearestFrontier, "nearest-frontier"});
 GMMX_CONFIG_ENUM(SubmapCandidates, 2, {SubmapCandidates::KdTree, "kd_tree"},
                  {SubmapCandidates::KeyframeOrigins, "keyframe_origins"});
 GMMX_CONFIG_ENUM(explore::AfterComplete, 3, {explore::AfterComplete::Stop, "stop"},
@@ -90,10 +92,12 @@ GMMX_CONFIG_FIELDS(planner::CsqmiConfig, v("step_m", c.step_m); v("noise_sigma_m
 GMMX_CONFIG_FIELDS(planner::FrontierMemoryConfig, v("mode", c.mode); v("resolution_m", c.resolution_m);
                    v("give_up_radius_m", c.give_up_radius_m); v("give_up_rounds", c.give_up_rounds);
                    v("stall_rounds", c.stall_rounds); v("stall_progress_m", c.stall_progress_m);
+                   v("view_give_up_rounds", c.view_give_up_rounds); v("view_range_m", c.view_range_m);
+                   v("view_half_fov_rad", c.view_half_fov_rad);
                    v("wall_cost_factor", c.wall_cost_factor); v("margin_m", c.margin_m); v("margin_z_m", c.margin_z_m);
                    v("horizontal_only", c.horizontal_only); v("frontiers_in_margin", c.frontiers_in_margin);
                    v("memory_limit_bytes", c.memory_limit_bytes););
-GMMX_CONFIG_FIELDS(planner::PlannerConfig, v("primitives", c.primitives); v("collision_radius_m", c.collision_radius_m);
+GMMX_CONFIG_FIELDS(planner::PlannerConfig, v("objective", c.objective); v("primitives", c.primitives); v("collision_radius_m", c.collision_radius_m);
                    v("collision_half_height_m", c.collision_half_height_m); v("frontier_metric", c.frontier_metric);
                    v("alpha", c.alpha); v("csqmi", c.csqmi); v("certain_free_log_odds", c.certain_free_log_odds);
                    v("certain_occupied_log_odds", c.certain_occupied_log_odds); v("beam_elevations", c.beam_elevations);

@@ -178,6 +178,7 @@ struct Explorer::State {
     trajectory = planner::MotionPrimitive::stopping(planner::State::hover(start.position_m, start.yaw_rad),
                                                     cfg.onboard.planner.primitives.stop_duration_s);
     summary.mode = to_string(cfg.onboard.mode);
+    summary.planner = planner::to_string(cfg.onboard.planner.objective);
     summary.world = world.name;
     summary.seed = cfg.seed;
     summary.start = cfg.start_index;

@@ -11,6 +11,7 @@ namespace gmmx {
 
 nlohmann::json to_json(const RunSummary& s) {
   return nlohmann::json{{"mode", s.mode},
+                        {"planner", s.planner},
                         {"world", s.world},
                         {"seed", s.seed},
                         {"start", s.start},

@@ -63,6 +63,7 @@ struct PlanSample {
 
 struct RunSummary {
   std::string mode;
+  std::string planner;          ///< the planner's objective: csqmi or nearest-frontier
   std::string world;
   std::uint64_t seed = 0;
   int start = -1;               ///< index of the world's start pose (-1: a custom pose)

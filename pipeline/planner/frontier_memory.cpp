@@ -25,6 +25,10 @@ void FrontierMemoryConfig::validate() const {
   if (give_up_rounds < 1 || give_up_rounds > 60000) fail("give_up_rounds must be in [1, 60000]");
   if (stall_rounds < 1) fail("stall_rounds must be >= 1");
   if (!(std::isfinite(stall_progress_m) && stall_progress_m >= 0.0)) fail("stall_progress_m must be finite and >= 0");
+  if (view_give_up_rounds < 0 || view_give_up_rounds > 60000) fail("view_give_up_rounds must be in [0, 60000]");
+  if (!(std::isfinite(view_range_m) && view_range_m > 0.0)) fail("view_range_m must be positive and finite");
+  if (!(std::isfinite(view_half_fov_rad) && view_half_fov_rad >= 0.0 && view_half_fov_rad < 1.5707963))
+    fail("view_half_fov_rad must be in [0, pi/2)");
   if (!(std::isfinite(wall_cost_factor) && wall_cost_factor >= 1.0)) fail("wall_cost_factor must be finite and >= 1");
   if (!(std::isfinite(margin_m) && margin_m >= 0.0 && margin_m <= 100.0)) fail("margin_m must be in [0, 100]");
   if (!(std::isfinite(margin_z_m) && margin_z_m >= 0.0 && margin_z_m <= 100.0)) fail("margin_z_m must be in [0, 100]");
@@ -41,6 +45,7 @@ FrontierMemory::Block FrontierMemory::empty_block() {
   b.state.fill(kUnknown);
   b.flags.fill(0);
   b.near_rounds.fill(0);
+  b.view_rounds.fill(0);
   b.frontier_slot.fill(kNone);
   b.dist.fill(kInf);
   b.source.fill(0);
@@ -346,6 +351,30 @@ void FrontierMemory::note_position(const Eigen::Vector3f& position) {
         if ((b.flags[c.cell] & kFrontier) == 0 || (spec_.center_of(x, y, z) - position).norm() > r) continue;
         if (++b.near_rounds[c.cell] >= config_.give_up_rounds) give_up(c);
       }
+  if (config_.view_give_up_rounds == 0) return;
+  std::vector<Ref> seen_too_often;
+  for (const Ref& f : frontiers_) {
+    if (!in_view(position, coords(f))) continue;
+    std::uint16_t& n = blocks_.block(f.block).view_rounds[f.cell];
+    if (n < 60000) ++n;
+    if (n >= config_.view_give_up_rounds) seen_too_often.push_back(f);
+  }
+  for (const Ref& f : seen_too_often) give_up(f);
+}
+
+bool FrontierMemory::in_view(const Eigen::Vector3f& position, const Eigen::Vector3i& c) const {
+  const Eigen::Vector3f d = spec_.center_of(c.x(), c.y(), c.z()) - position;
+  const float range = d.norm();
+  if (!(range <= static_cast<float>(config_.view_range_m))) return false;
+  const float half = 0.5f * spec_.resolution_m;
+  if (std::abs(d.z()) - half > d.head<2>().norm() * std::tan(static_cast<float>(config_.view_half_fov_rad))) return false;
+  // Line of sight: samples half a cell apart, none in an Occupied cell other than c itself.
+  const int samples = static_cast<int>(std::ceil(range / half));
+  for (int k = 1; k < samples; ++k) {
+    const Eigen::Vector3i s = spec_.cell_of(position + d * (static_cast<float>(k) / static_cast<float>(samples)));
+    if (s != c && state(find(s)) == kOccupied) return false;
+  }
+  return true;
 }
 
 void FrontierMemory::give_up_around(const Eigen::Vector3i& cell) {
@@ -387,6 +416,11 @@ void FrontierMemory::drop_given_up(const GridSpec& local, std::vector<std::uint8
         const std::size_t i = local.linear(x, y, z);
         if (mask[i] && given_up_at(spec_.cell_of(local.center_of(x, y, z)))) mask[i] = 0;
       }
+}
+
+std::optional<Eigen::Vector3i> FrontierMemory::nearest_frontier() const {
+  if (!has_nearest_) return std::nullopt;
+  return nearest_;
 }
 
 std::vector<float> FrontierMemory::distance_at(const std::vector<Eigen::Vector3f>& queries) const {

@@ -34,6 +34,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -65,6 +66,15 @@ struct FrontierMemoryConfig {
   /// was heading for are given up.
   int stall_rounds = 20;
   double stall_progress_m = 0.5;
+  /// Observability rule: a frontier that the vehicle has had in view geometry in this many planning
+  /// rounds without it being cleared is given up (0: off). In view: the frontier cell's centre within
+  /// view_range_m of the vehicle, within +-view_half_fov_rad of its horizontal plane (less half a cell
+  /// of its height), and no Occupied coarse cell on the segment between them. A frontier that a
+  /// LiDAR of that range and field of view looked at again and again without seeing past is one it
+  /// cannot clear from where the vehicle flies.
+  int view_give_up_rounds = 0;
+  double view_range_m = 5.0;                       ///< the planner sets it to the sensor model's r_max
+  double view_half_fov_rad = 0.2617993877991494;  ///< the planner sets it to its beam_half_fov_rad
   /// Dijkstra edge cost factor into a Mixed cell or a cell with an Occupied or Mixed 26-neighbour:
   /// paths keep to the middle of passages, where the safety check lets the vehicle fly, without
   /// closing narrow ones.
@@ -107,8 +117,11 @@ class FrontierMemory {
   /// around the cells whose state changed. Throws std::length_error when the blocks would exceed
   /// memory_limit_bytes.
   void update(const GridView& local, const Box& bounds);
-  /// Give-up accounting for one planning round with the vehicle at `position`.
+  /// Give-up accounting for one planning round with the vehicle at `position` (the radius rule, then
+  /// the observability rule).
   void note_position(const Eigen::Vector3f& position);
+  /// Whether coarse cell c is in view geometry from `position` (the observability rule's test).
+  bool in_view(const Eigen::Vector3f& position, const Eigen::Vector3i& c) const;
   /// Stall accounting for one planning round whose start was `distance_m` from the nearest frontier
   /// (the first query of the last distance_at call; +inf: none reachable).
   void note_progress(double distance_m);
@@ -121,6 +134,11 @@ class FrontierMemory {
   /// The same distance to the coarse cell of `goal` instead of the frontiers (+inf everywhere when
   /// the goal lies outside the region): the field that flies the vehicle home.
   std::vector<float> distance_to(const Eigen::Vector3f& goal, const std::vector<Eigen::Vector3f>& queries) const;
+
+  /// Coarse coordinates of the live frontier nearest to the first query of the last distance_at
+  /// call (the source its distance came from); nullopt when none was reachable or the last call
+  /// was distance_to.
+  std::optional<Eigen::Vector3i> nearest_frontier() const;
 
   /// Clears local frontier cells whose coarse cell was given up (mask over local.spec's cells).
   void drop_given_up(const GridSpec& local, std::vector<std::uint8_t>& mask) const;
@@ -153,6 +171,7 @@ class FrontierMemory {
     std::array<std::uint8_t, kBlockCells> state;
     std::array<std::uint8_t, kBlockCells> flags;
     std::array<std::uint16_t, kBlockCells> near_rounds;  ///< rounds a frontier cell spent near the vehicle
+    std::array<std::uint16_t, kBlockCells> view_rounds;  ///< rounds a frontier cell was in view geometry
     std::array<std::uint32_t, kBlockCells> frontier_slot;  ///< place in frontiers_, kNone if not a frontier
     std::array<float, kBlockCells> dist;
     std::array<std::uint32_t, kBlockCells> source;  ///< index of the source each reached cell's distance comes from

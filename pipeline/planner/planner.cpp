@@ -9,9 +9,23 @@
 
 namespace gmmx::planner {
 
+PlannerObjective parse_planner_objective(const std::string& text) {
+  if (text == "csqmi") return PlannerObjective::Csqmi;
+  if (text == "nearest-frontier") return PlannerObjective::NearestFrontier;
+  throw std::invalid_argument("unknown planner '" + text + "' (expected csqmi or nearest-frontier)");
+}
+
+std::string to_string(PlannerObjective objective) {
+  return objective == PlannerObjective::NearestFrontier ? "nearest-frontier" : "csqmi";
+}
+
 void PlannerConfig::validate() const {
   primitives.validate();
   auto fail = [](const std::string& what) { throw std::invalid_argument("PlannerConfig: " + what); };
+  if (objective != PlannerObjective::Csqmi && objective != PlannerObjective::NearestFrontier)
+    fail("objective must be csqmi or nearest-frontier");
+  if (objective == PlannerObjective::NearestFrontier && global_frontiers.mode == GlobalFrontierMode::Off)
+    fail("objective nearest-frontier needs the global frontier memory (global_frontiers.mode is off)");
   if (!std::isfinite(collision_radius_m) || collision_radius_m < 0.0) fail("collision_radius_m must be finite and >= 0");
   if (collision_radius_m > 0.0 && !(collision_half_height_m > 0.0 && collision_half_height_m <= collision_radius_m))
     fail("collision_half_height_m must be in (0, collision_radius_m]");
@@ -96,8 +110,10 @@ namespace {
 /// The memory's configuration for a (validated) planner: it must cover wherever the vehicle may fly,
 /// and, when paths are kept inside the bounds, no more: a geodesic path through the margin would pull
 /// the vehicle against a face of the bounds it may not cross.
-FrontierMemoryConfig memory_config(const PlannerConfig& c) {
+FrontierMemoryConfig memory_config(const PlannerConfig& c, const SensorModel& sensor) {
   FrontierMemoryConfig m = c.global_frontiers;
+  m.view_range_m = sensor.r_max();  // the observability rule looks as far and as wide as the LiDAR
+  m.view_half_fov_rad = c.beam_half_fov_rad;
   m.margin_m = c.keep_inside_bounds ? c.travel_margin_m : std::max(m.margin_m, c.travel_margin_m);
   m.margin_z_m = c.keep_inside_bounds ? c.travel_margin_z_m : std::max(m.margin_z_m, c.travel_margin_z_m);
   return m;
@@ -122,7 +138,7 @@ rt::CsqmiParams PlannerConfig::csqmi_params(const SensorModel& sensor) const {
 }
 
 Planner::Planner(rt::Runtime& runtime, PlannerConfig config, const SensorModel& sensor)
-    : runtime_(runtime), config_(validated(config)), sensor_((sensor.validate(), sensor)), memory_(memory_config(config_)) {
+    : runtime_(runtime), config_(validated(config)), sensor_((sensor.validate(), sensor)), memory_(memory_config(config_, sensor_)) {
   beams_ = rt::lidar_beam_subset(config_.beam_elevations, config_.beam_azimuths,
                                  static_cast<float>(config_.beam_half_fov_rad));
 }
@@ -152,6 +168,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
   for (const Candidate& c : result.candidates)
     queries.push_back(c.primitive.derivative(0, c.primitive.duration_s()).head<3>().cast<float>());
   const bool use_memory = config_.global_frontiers.mode != GlobalFrontierMode::Off;
+  const bool nearest_frontier = config_.objective == PlannerObjective::NearestFrontier;
   // Fallback: local frontiers first, the memory's when the start reaches none. Always: the memory's
   // geodesic field first, the local one when no remembered frontier is reachable.
   const bool memory_first = config_.global_frontiers.mode == GlobalFrontierMode::Always;
@@ -217,7 +234,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
       const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
                              grid.spec.resolution_m};
       std::vector<double> info(feasible.size());
-      if (!goal_) rt::csqmi(runtime_, cg, config_.csqmi_params(sensor_), endpoints, beams_, info);
+      if (!goal_ && !nearest_frontier) rt::csqmi(runtime_, cg, config_.csqmi_params(sensor_), endpoints, beams_, info);
       for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];
     }
   };
@@ -247,6 +264,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     if (!goal_ && use_memory && (memory_first || !std::isfinite(d_frontier[0]))) {
       d_frontier = memory_first ? std::move(d_memory) : memory_.distance_at(queries);
       result.memory_frontier_distance_m = d_frontier[0];
+      if (const auto f = memory_.nearest_frontier()) result.target_frontier = memory_.spec().center_of(f->x(), f->y(), f->z());
       memory_.note_progress(d_frontier[0]);
       result.global_frontier = true;
       if (memory_first && !std::isfinite(d_frontier[0])) {
@@ -263,7 +281,8 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
     const double d1 = d_frontier[i + 1];
     CandidateScore& s = result.scores[i];
     s.frontier_reward_m = std::isfinite(d0) && std::isfinite(d1) ? d0 - d1 : 0.0;
-    s.objective = s.information_nats + config_.alpha * s.frontier_reward_m;  // Eq. (9)
+    // Eq. (9); the nearest-frontier baseline follows V alone (I is 0 there, and alpha may be 0).
+    s.objective = nearest_frontier ? s.frontier_reward_m : s.information_nats + config_.alpha * s.frontier_reward_m;
   }
   // Alg. 1 line 11 / Eq. (9): argmax over the feasible candidates; first wins ties (deterministic).
   for (std::size_t i : feasible)

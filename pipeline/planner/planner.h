@@ -29,7 +29,22 @@ struct CsqmiConfig {
   int band_cells = 0;          ///< |j - l| truncation; <= 0: automatic (runtime/csqmi.h)
 };
 
+/// What the planner maximises over the feasible candidates.
+enum class PlannerObjective {
+  /// The paper's I + alpha V (Eq. 9): CSQMI at the endpoint plus frontier progress.
+  Csqmi,
+  /// The classical baseline (Yamauchi, "A Frontier-Based Approach for Autonomous Exploration",
+  /// CIRA 1997): fly to the nearest reachable frontier. The objective is V alone, the progress
+  /// along the frontier memory's geodesic field toward the frontier closest to the vehicle through
+  /// known space, so the vehicle follows the shortest path to it; CSQMI is not computed. Same
+  /// action space, safety check, give-up and completion rules as Csqmi. Needs the frontier memory.
+  NearestFrontier,
+};
+PlannerObjective parse_planner_objective(const std::string& text);  ///< csqmi|nearest-frontier; throws std::invalid_argument
+std::string to_string(PlannerObjective objective);
+
 struct PlannerConfig {
+  PlannerObjective objective = PlannerObjective::Csqmi;
   PrimitiveLibraryConfig primitives;  ///< Table I and the velocity bounds
   double collision_radius_m = 0.5;    ///< clearance to occupied/unknown cell centres: a ~0.6 m quadrotor's half span plus margin for tracking error
   /// The vehicle is an oblate spheroid of half span collision_radius_m and this half height: a
@@ -114,6 +129,9 @@ struct PlanResult {
   /// reachable; NaN when the memory is off or was not asked this round). The completion rule.
   double memory_frontier_distance_m = std::numeric_limits<double>::quiet_NaN();
   bool to_goal = false;                   ///< d(x) was the distance to the goal (set_goal), I was not scored
+  /// Centre of the memory's frontier cell nearest to the start (the one d(xi_0) leads to), when
+  /// d(x) came from the memory and one was reachable: the nearest-frontier planner's target.
+  std::optional<Eigen::Vector3f> target_frontier;
 };
 
 /// The margin safety_clearance adds to collision_radius_m for a field of this resolution and z_scale.

@@ -30,6 +30,7 @@ void DenseFrontierMemory::reset(const Box& bounds) {
   spec_.dims = cells.cast<int>().cwiseMax(1);
   state_.assign(spec_.cell_count(), kUnknown);
   near_rounds_.assign(spec_.cell_count(), 0);
+  view_rounds_.assign(spec_.cell_count(), 0);
   given_up_.assign(spec_.cell_count(), 0);
   near_wall_.assign(spec_.cell_count(), 0);
   given_up_count_ = 0;
@@ -182,6 +183,33 @@ void DenseFrontierMemory::note_position(const Eigen::Vector3f& position) {
         }
       }
   if (changed) std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
+  // The observability rule over every live frontier: in range, inside the field of view (half a cell
+  // of slack in height), and no Occupied cell on a half-cell sampling of the line of sight.
+  if (config_.view_give_up_rounds == 0) return;
+  const double half = 0.5 * static_cast<double>(spec_.resolution_m);
+  std::vector<std::size_t> retire;
+  for (std::size_t i : frontiers_) {
+    const Eigen::Vector3i c = spec_.cell_coords(i);
+    const Eigen::Vector3f d = spec_.center_of(c.x(), c.y(), c.z()) - position;
+    const double range = static_cast<double>(d.norm());
+    if (range > config_.view_range_m) continue;
+    if (std::abs(static_cast<double>(d.z())) - half >
+        std::hypot(static_cast<double>(d.x()), static_cast<double>(d.y())) * std::tan(config_.view_half_fov_rad))
+      continue;
+    const int samples = static_cast<int>(std::ceil(static_cast<float>(range) / static_cast<float>(half)));
+    bool blocked = false;
+    for (int k = 1; k < samples && !blocked; ++k) {
+      const Eigen::Vector3i s = spec_.cell_of(position + d * (static_cast<float>(k) / static_cast<float>(samples)));
+      blocked = s != c && spec_.in_bounds(s.x(), s.y(), s.z()) && state_[spec_.linear(s.x(), s.y(), s.z())] == kOccupied;
+    }
+    if (blocked) continue;
+    if (++view_rounds_[i] >= config_.view_give_up_rounds) retire.push_back(i);
+  }
+  for (std::size_t i : retire) {
+    given_up_[i] = 1;
+    ++given_up_count_;
+  }
+  if (!retire.empty()) std::erase_if(frontiers_, [&](std::size_t i) { return given_up_[i] != 0; });
 }
 
 void DenseFrontierMemory::give_up_around(std::size_t cell) {

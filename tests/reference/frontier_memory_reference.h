@@ -71,6 +71,7 @@ class DenseFrontierMemory {
   GridSpec spec_;
   std::vector<std::uint8_t> state_;
   std::vector<std::uint16_t> near_rounds_;  ///< rounds a frontier cell spent near the vehicle
+  std::vector<std::uint16_t> view_rounds_;  ///< rounds a frontier cell was in view geometry
   std::vector<std::uint8_t> given_up_;
   std::vector<std::uint8_t> near_wall_;  ///< Mixed, or an Occupied or Mixed cell among the 26 neighbours
   std::vector<std::uint8_t> wall_x_, wall_y_;  ///< update_walls' scratch (the x and xy dilations)

@@ -1,5 +1,6 @@
-// gmmx evaluate: the Section VI campaign. Both methods, several start poses, N trials each, run as
-// parallel `gmmx explore` processes; then the windowed vs windowless AUC study and the report
+// gmmx evaluate: the Section VI campaign. Both map modes (and, optionally, the nearest-frontier
+// baseline planner beside CSQMI), several start poses, N trials each, run as parallel `gmmx explore`
+// processes; then the windowed vs windowless AUC study and the report
 // (tools/scripts/report.py: markdown + plots with the paper's figures beside gmmx's).
 #include <spawn.h>
 #include <sys/wait.h>
@@ -34,6 +35,7 @@ struct EvaluateArgs {
   double duration_s = 1500.0;
   std::string out = "out/evaluate";
   std::string modes = "mcg,og";
+  std::string planners = "csqmi";
   int jobs = 0;
   std::uint64_t seed = 1;
   bool skip_auc = false;
@@ -71,7 +73,11 @@ const Command kEvaluate{
       sub.add_option("--starts", args->starts, "start poses used (the world's first N)")->check(positive_number())->capture_default_str();
       sub.add_option("--duration", args->duration_s, "simulated seconds per trial")->check(positive_number())->capture_default_str();
       sub.add_option("--out", args->out, "output directory")->capture_default_str();
-      sub.add_option("--modes", args->modes, "comma-separated methods: mcg, og")->capture_default_str();
+      sub.add_option("--modes", args->modes, "comma-separated map modes: mcg, og")->capture_default_str();
+      sub.add_option("--planners", args->planners,
+                     "comma-separated planners: csqmi, nearest-frontier (each runs with every mode; a method is the "
+                     "mode, with -nf for the nearest-frontier planner: mcg, og, mcg-nf, og-nf)")
+          ->capture_default_str();
       sub.add_option("--jobs", args->jobs, "trials run at once (default: thread budget / threads per trial)");
       sub.add_option("--seed", args->seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();
       sub.add_flag("--skip-auc", args->skip_auc, "skip the windowed vs windowless AUC study");
@@ -98,6 +104,24 @@ const Command kEvaluate{
               throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg or og)");
         }
         if (modes.empty()) throw std::invalid_argument("--modes: no method given");
+        // Methods: every mode with every planner, named as report.py names them.
+        struct Method {
+          std::string name, mode, planner;
+        };
+        std::vector<Method> methods;
+        {
+          std::vector<std::string> planners;
+          std::stringstream ss(args->planners);
+          std::string p;
+          while (std::getline(ss, p, ','))
+            if (p == "csqmi" || p == "nearest-frontier")
+              planners.push_back(p);
+            else
+              throw std::invalid_argument("--planners: unknown planner '" + p + "' (csqmi or nearest-frontier)");
+          if (planners.empty()) throw std::invalid_argument("--planners: no planner given");
+          for (const auto& pl : planners)
+            for (const auto& m : modes) methods.push_back({pl == "csqmi" ? m : m + "-nf", m, pl});
+        }
         const int budget = runtime.threads().threads();
         const int jobs = args->jobs > 0 ? args->jobs : budget;
         const int threads_per_trial = std::max(1, budget / jobs);
@@ -109,14 +133,16 @@ const Command kEvaluate{
         };
         std::deque<Trial> queue;
         const std::string exe = self_exe();
-        for (int k = 0; k < args->starts; ++k)
-          for (int i = 0; i < args->trials; ++i)
-            for (const auto& m : modes) {
+        // Seed by seed: a campaign cut short holds every start and method for its first seeds.
+        for (int i = 0; i < args->trials; ++i)
+          for (int k = 0; k < args->starts; ++k)
+            for (const auto& m : methods) {
               Trial t;
-              t.name = m + "-s" + std::to_string(k) + "-t" + std::to_string(i);
+              t.name = m.name + "-s" + std::to_string(k) + "-t" + std::to_string(i);
               const std::string dir = (fs::path(args->out) / "trials" / t.name).string();
               t.argv = {exe, "-q", "--backend", globals.backend, "--threads", std::to_string(threads_per_trial),
-                        "explore", "--world", args->world, "--mode", m, "--start", std::to_string(k),
+                        "explore", "--world", args->world, "--mode", m.mode, "--planner", m.planner,
+                        "--start", std::to_string(k),
                         "--seed", std::to_string(args->seed + static_cast<std::uint64_t>(i)),
                         "--duration", std::to_string(args->duration_s), "--out", dir, "--no-plots",
                         "--after-complete", args->after_complete,

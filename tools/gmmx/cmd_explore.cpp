@@ -57,6 +57,7 @@ std::string human_bytes(double b) {
 struct ExploreArgs {
   std::string world = "cave";
   std::string mode = "mcg";
+  std::string planner = "csqmi";
   double duration_s = 300.0;
   std::uint64_t seed = 1;
   int start = 0;
@@ -126,6 +127,11 @@ const Command kExplore{
       sub.add_option("--mode", args->mode, "mcg (GMM map, the paper's method) or og (occupancy-grid baseline)")
           ->check(CLI::IsMember({"mcg", "og"}))
           ->capture_default_str();
+      sub.add_option("--planner", args->planner,
+                     "csqmi (the paper's I + alpha V) or nearest-frontier (the classical baseline: fly to the nearest "
+                     "reachable frontier)")
+          ->check(CLI::IsMember({"csqmi", "nearest-frontier"}))
+          ->capture_default_str();
       sub.add_option("--duration", args->duration_s, "simulated seconds")->check(positive_number())->capture_default_str();
       sub.add_option("--seed", args->seed, "seed of the LiDAR noise, EM initialisation and resampling")->capture_default_str();
       sub.add_option("--start", args->start, "index of one of the world's declared start poses")
@@ -170,6 +176,7 @@ const Command kExplore{
         if (given("--non-keyframes")) config.onboard.non_keyframes = onboard::parse_non_keyframes(args->non_keyframes);
         if (given("--reconstruction")) config.onboard.reconstruction = parse_reconstruction_certainty(args->reconstruction);
         planner::PlannerConfig& pc = config.onboard.planner;
+        if (given("--planner")) pc.objective = planner::parse_planner_objective(args->planner);
         if (given("--frontier")) pc.frontier_metric = planner::parse_frontier_metric(args->frontier);
         if (given("--global-frontiers"))
           pc.global_frontiers.mode = planner::parse_global_frontier_mode(args->global_frontiers);
@@ -220,8 +227,8 @@ const Command kExplore{
         const RunSummary summary = args->realtime ? explorer.run_realtime(&recorder, progress) : explorer.run(&recorder, progress);
         if (tty && !quiet) std::fprintf(stderr, "\n");
         write_outputs(explorer, recorder, *args, runtime, quiet);
-        std::printf("%s exploration of %s from %s: %.0f s simulated in %.1f s wall (%s)\n", summary.mode.c_str(),
-                    world.name.c_str(), start.name.c_str(), summary.duration_s, summary.wall_s, summary.backend.c_str());
+        std::printf("%s (%s) exploration of %s from %s: %.0f s simulated in %.1f s wall (%s)\n", summary.mode.c_str(),
+                    summary.planner.c_str(), world.name.c_str(), start.name.c_str(), summary.duration_s, summary.wall_s, summary.backend.c_str());
         std::printf("  entropy %.6g -> %.6g nats, explored %.1f m3, travelled %.1f m\n", summary.entropy_start_nats,
                     summary.entropy_end_nats, summary.explored_m3, summary.distance_travelled_m);
         std::printf("  sent %s (%llu keyframes), raw scans would be %s\n",

@@ -3,7 +3,7 @@
 
 Expects DIR/trials/<name>/{metrics.csv,summary.json} for every trial (summary.json keys: mode,
 duration_s, bytes_sent, entropy_start_nats, entropy_end_nats, collisions, min_clearance_m; optional
-bytes_raw, start, seed, stage_profile) and optionally DIR/auc_study.json (windowed vs windowless
+planner, bytes_raw, start, seed, stage_profile, reachable_m3, time_to_coverage_s, complete_t_s) and optionally DIR/auc_study.json (windowed vs windowless
 study). Puts the paper's figures (Tabib et al., RSS 2019, Section VI) beside gmmx's.
 Usage: report.py DIR
 """
@@ -26,6 +26,12 @@ PAPER = {
     "fit_windowless_s": 1.22,
     "fit_windowed_s": 0.12,
 }
+
+
+def method_of(summary):
+    """The method a trial ran: its map mode, with -nf for the nearest-frontier planner."""
+    mode = summary["mode"]
+    return mode + "-nf" if summary.get("planner", "csqmi") == "nearest-frontier" else mode
 
 
 def mean_std(values):
@@ -97,9 +103,12 @@ def save(fig, plots, name):
     plt.close(fig)
 
 
-def plot_mean_std(axis, trials, key, label, scale=1.0):
-    """Mean +- std over trials of a metrics column against time, up to the shortest trial's end."""
-    horizon = min(t["metrics"]["t"][-1] for t in trials)
+def plot_mean_std(axis, trials, key, label, scale=1.0, hold=False):
+    """Mean +- std over trials of a metrics column against time, up to the shortest trial's end, or
+    with hold up to the longest one's, each trial's last value held after it ended (a run that
+    stopped at "exploration complete" keeps its coverage)."""
+    ends = [t["metrics"]["t"][-1] for t in trials]
+    horizon = max(ends) if hold else min(ends)
     grid = [horizon * i / 200.0 for i in range(201)]
     mu, sd = [], []
     for g in grid:
@@ -117,8 +126,10 @@ def main(argv):
     trials = load_trials(root)
     plots = os.path.join(root, "plots")
     os.makedirs(plots, exist_ok=True)
-    modes = sorted({t["summary"]["mode"] for t in trials})
-    by_mode = {m: [t for t in trials if t["summary"]["mode"] == m] for m in modes}
+    for t in trials:
+        t["method"] = method_of(t["summary"])
+    modes = sorted({t["method"] for t in trials})
+    by_mode = {m: [t for t in trials if t["method"] == m] for m in modes}
 
     lines = ["# gmmx evaluation report", ""]
     lines.append(f"{len(trials)} trials: " + ", ".join(f"{m.upper()} x {len(by_mode[m])}" for m in modes) + ".")
@@ -138,7 +149,7 @@ def main(argv):
         dur = mean_std([t["summary"]["duration_s"] for t in ts])[0]
         coll = sum(int(t["summary"]["collisions"]) for t in ts)
         clear = min(float(t["summary"]["min_clearance_m"]) for t in ts)
-        paper = fmt_bytes(PAPER.get(f"bytes_{m}", float("nan")))
+        paper = fmt_bytes(PAPER.get(f"bytes_{m}", float("nan")))  # the paper's methods only (mcg, og)
         lines.append(f"| {m.upper()} | {len(ts)} | {dur:.0f} | {fmt_bytes(b_mean)} +- {fmt_bytes(b_std)} | {paper} | "
                      f"{r_mean:.4g} +- {r_std:.3g} | {coll} | {clear:.3f} |")
     raw = [t["summary"]["bytes_raw"] for t in trials if "bytes_raw" in t["summary"]]
@@ -155,39 +166,53 @@ def main(argv):
             lines.append(f"MCG's entropy reduction is {100.0 * reductions['mcg'] / reductions['og']:.1f}% of OG's.")
         lines.append("")
 
-    # Coverage of the reachable free space (ground truth flood fill): time to each share, per start.
+    # Coverage of the reachable free space (ground truth flood fill): time to each share, per start
+    # and over all starts and seeds.
     levels = ["50", "80", "90", "95", "99"]
     have_cov = [t for t in trials if t["summary"].get("reachable_m3", 0) > 0]
     if have_cov:
         lines += ["## Coverage of the reachable volume", "",
                   "Time (s, mean +- std over trials) until the known share of the free space reachable from the start "
-                  "(a flood fill of the world inside the bounds at 0.2 m) reaches each level; n/r: not reached by every trial.", "",
-                  "| start | method | reachable m3 | " + " | ".join(f"{l}%" for l in levels) + " | complete s |",
-                  "|---|---|---|" + "---|" * len(levels) + "---|"]
+                  "(a flood fill of the world inside the bounds at 0.2 m) reaches each level; rows `all`: over every "
+                  "start and seed; n/r (k/n): reached by k of n trials only, the mean over those k.", "",
+                  "| start | method | trials | reachable m3 | " + " | ".join(f"{l}%" for l in levels) +
+                  " | complete s | collisions |",
+                  "|---|---|---|---|" + "---|" * len(levels) + "---|---|"]
+
+        def coverage_row(label, m, ts):
+            cells = []
+            for l in levels:
+                vals = [t["summary"]["time_to_coverage_s"].get(l, -1) for t in ts]
+                got = [v for v in vals if v >= 0]
+                if not got:
+                    cells.append("n/r")
+                    continue
+                a, b = mean_std(got)
+                cells.append(f"{a:.0f} +- {b:.0f}" + ("" if len(got) == len(vals) else f" n/r ({len(got)}/{len(vals)})"))
+            comp = [t["summary"].get("complete_t_s", -1) for t in ts]
+            done = [c for c in comp if c >= 0]
+            comp_s = "n/r" if not done else "%.0f" % mean_std(done)[0] + ("" if len(done) == len(comp) else f" ({len(done)}/{len(comp)})")
+            reach = mean_std([t["summary"]["reachable_m3"] for t in ts])[0]
+            coll = sum(int(t["summary"]["collisions"]) for t in ts)
+            return f"| {label} | {m.upper()} | {len(ts)} | {reach:.0f} | " + " | ".join(cells) + f" | {comp_s} | {coll} |"
+
         starts = sorted({int(t["summary"].get("start", -1)) for t in have_cov})
         for k in starts:
             for m in modes:
-                ts = [t for t in have_cov if int(t["summary"].get("start", -1)) == k and t["summary"]["mode"] == m]
-                if not ts:
-                    continue
-                cells = []
-                for l in levels:
-                    vals = [t["summary"]["time_to_coverage_s"].get(l, -1) for t in ts]
-                    if any(v < 0 for v in vals):
-                        cells.append("n/r")
-                    else:
-                        a, b = mean_std(vals)
-                        cells.append(f"{a:.0f} +- {b:.0f}")
-                comp = [t["summary"].get("complete_t_s", -1) for t in ts]
-                comp_s = "n/r" if any(c < 0 for c in comp) else "%.0f" % mean_std(comp)[0]
-                reach = mean_std([t["summary"]["reachable_m3"] for t in ts])[0]
-                lines.append(f"| {k} | {m.upper()} | {reach:.0f} | " + " | ".join(cells) + f" | {comp_s} |")
+                ts = [t for t in have_cov if int(t["summary"].get("start", -1)) == k and t["method"] == m]
+                if ts:
+                    lines.append(coverage_row(str(k), m, ts))
+        if len(starts) > 1:
+            for m in modes:
+                ts = [t for t in have_cov if t["method"] == m]
+                if ts:
+                    lines.append(coverage_row("all", m, ts))
         lines.append("")
         fig, ax = plt.subplots(figsize=(6, 4))
         for m in modes:
-            ts = [t for t in have_cov if t["summary"]["mode"] == m and "coverage" in t["metrics"]]
+            ts = [t for t in have_cov if t["method"] == m and "coverage" in t["metrics"]]
             if ts:
-                plot_mean_std(ax, ts, "coverage", m.upper(), scale=100.0)
+                plot_mean_std(ax, ts, "coverage", m.upper(), scale=100.0, hold=True)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("reachable volume known (%)")
         ax.set_title("Coverage of the reachable volume, mean +- std")
@@ -238,7 +263,7 @@ def main(argv):
     stages = {}
     for t in trials:
         for row in t["summary"].get("stage_profile", []):
-            stages.setdefault((t["summary"]["mode"], row["name"]), []).append(row)
+            stages.setdefault((t["method"], row["name"]), []).append(row)
     if stages:
         lines += ["## Per-stage timings (mean over trials)", "", "| method | stage | calls | mean ms | p95 ms |",
                   "|---|---|---|---|---|"]
