@@ -2,6 +2,7 @@
 // over all starts and seeds (mean and sample standard deviation computed here), methods named by
 // map mode and planner, trials that did not reach a level; and gmmx evaluate running the
 // nearest-frontier planner as a method of its own.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -124,8 +125,19 @@ TEST(EvaluateReport, EvaluateRunsTheNearestFrontierPlannerAsAMethod) {
   const std::string report = read(dir + "/report.md");
   EXPECT_FALSE(row(report, "| MCG-NF | 1 |").empty()) << report;
   EXPECT_FALSE(row(report, "| MCG | 1 |").empty()) << report;
+  // A method named in --modes: og with CSQMI and mcg with the nearest-frontier planner only.
+  const std::string dir2 = test::temp_dir("evaluate-methods");
+  ASSERT_EQ(test::run_command(std::string(GMMX_CLI) + " --threads 2 evaluate --world box-room --trials 1 --starts 1 "
+                              "--duration 2 --modes og,mcg-nf --skip-auc --out " + dir2 + " 2>&1", &out), 0) << out;
+  std::vector<std::string> trials;
+  for (const auto& e : std::filesystem::directory_iterator(dir2 + "/trials"))
+    if (e.is_directory()) trials.push_back(e.path().filename().string());
+  std::sort(trials.begin(), trials.end());
+  EXPECT_EQ(trials, (std::vector<std::string>{"mcg-nf-s0-t0", "og-s0-t0"}));
   EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " evaluate --planners astar --out " + dir + "/bad 2>&1", &out), 0);
   EXPECT_NE(out.find("unknown planner 'astar'"), std::string::npos) << out;
+  EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " evaluate --modes mcg-xx --out " + dir + "/bad 2>&1", &out), 0);
+  EXPECT_NE(out.find("unknown method 'mcg-xx'"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -73,7 +73,10 @@ const Command kEvaluate{
       sub.add_option("--starts", args->starts, "start poses used (the world's first N)")->check(positive_number())->capture_default_str();
       sub.add_option("--duration", args->duration_s, "simulated seconds per trial")->check(positive_number())->capture_default_str();
       sub.add_option("--out", args->out, "output directory")->capture_default_str();
-      sub.add_option("--modes", args->modes, "comma-separated map modes: mcg, og")->capture_default_str();
+      sub.add_option("--modes", args->modes,
+                     "comma-separated methods: mcg, og (with every planner of --planners), mcg-nf, og-nf (with the "
+                     "nearest-frontier planner)")
+          ->capture_default_str();
       sub.add_option("--planners", args->planners,
                      "comma-separated planners: csqmi, nearest-frontier (each runs with every mode; a method is the "
                      "mode, with -nf for the nearest-frontier planner: mcg, og, mcg-nf, og-nf)")
@@ -93,34 +96,38 @@ const Command kEvaluate{
         if (args->starts > static_cast<int>(world.starts.size()))
           throw std::invalid_argument("--starts " + std::to_string(args->starts) + ": world " + world.name + " declares " +
                                       std::to_string(world.starts.size()) + " start poses");
-        std::vector<std::string> modes;
-        {
-          std::stringstream ss(args->modes);
-          std::string m;
-          while (std::getline(ss, m, ','))
-            if (m == "mcg" || m == "og")
-              modes.push_back(m);
-            else
-              throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg or og)");
-        }
-        if (modes.empty()) throw std::invalid_argument("--modes: no method given");
-        // Methods: every mode with every planner, named as report.py names them.
+        // Methods, named as report.py names them: every mode of --modes with every planner of
+        // --planners; a mode given as mcg-nf or og-nf is that mode with the nearest-frontier planner only.
         struct Method {
           std::string name, mode, planner;
         };
         std::vector<Method> methods;
         {
           std::vector<std::string> planners;
-          std::stringstream ss(args->planners);
-          std::string p;
-          while (std::getline(ss, p, ','))
+          std::stringstream ps(args->planners);
+          for (std::string p; std::getline(ps, p, ',');)
             if (p == "csqmi" || p == "nearest-frontier")
               planners.push_back(p);
             else
               throw std::invalid_argument("--planners: unknown planner '" + p + "' (csqmi or nearest-frontier)");
           if (planners.empty()) throw std::invalid_argument("--planners: no planner given");
-          for (const auto& pl : planners)
-            for (const auto& m : modes) methods.push_back({pl == "csqmi" ? m : m + "-nf", m, pl});
+          auto add = [&](const std::string& mode, const std::string& planner) {
+            const std::string name = planner == "csqmi" ? mode : mode + "-nf";
+            for (const auto& m : methods)
+              if (m.name == name) return;
+            methods.push_back({name, mode, planner});
+          };
+          std::stringstream ms(args->modes);
+          for (std::string m; std::getline(ms, m, ',');) {
+            if (m == "mcg" || m == "og") {
+              for (const auto& p : planners) add(m, p);
+            } else if (m == "mcg-nf" || m == "og-nf") {
+              add(m.substr(0, m.size() - 3), "nearest-frontier");
+            } else {
+              throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg, og, mcg-nf or og-nf)");
+            }
+          }
+          if (methods.empty()) throw std::invalid_argument("--modes: no method given");
         }
         const int budget = runtime.threads().threads();
         const int jobs = args->jobs > 0 ? args->jobs : budget;
