@@ -1,7 +1,8 @@
-// gmmx evaluate: the Section VI campaign. Both methods, several start poses, N trials each, run as
-// parallel `gmmx explore` processes; then the windowed vs windowless AUC study, the link's
-// rate-distortion sweep (pipeline/explore/link_quality.h) and the report (tools/scripts/report.py:
-// markdown + plots with the paper's figures beside gmmx's; tools/scripts/plot_rd.py).
+// gmmx evaluate: the Section VI campaign. Both map modes (and, optionally, the nearest-frontier
+// baseline planner beside CSQMI), several start poses, N trials each, run as parallel `gmmx explore`
+// processes; then the windowed vs windowless AUC study, the link's rate-distortion sweep
+// (pipeline/explore/link_quality.h) and the report (tools/scripts/report.py: markdown + plots with
+// the paper's figures beside gmmx's; tools/scripts/plot_rd.py).
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -36,6 +37,7 @@ struct EvaluateArgs {
   double duration_s = 1500.0;
   std::string out = "out/evaluate";
   std::string modes = "mcg,og";
+  std::string planners = "csqmi";
   int jobs = 0;
   std::uint64_t seed = 1;
   bool skip_auc = false;
@@ -116,7 +118,14 @@ const Command kEvaluate{
       sub.add_option("--starts", args->starts, "start poses used (the world's first N)")->check(positive_number())->capture_default_str();
       sub.add_option("--duration", args->duration_s, "simulated seconds per trial")->check(positive_number())->capture_default_str();
       sub.add_option("--out", args->out, "output directory")->capture_default_str();
-      sub.add_option("--modes", args->modes, "comma-separated methods: mcg, og")->capture_default_str();
+      sub.add_option("--modes", args->modes,
+                     "comma-separated methods: mcg, og (with every planner of --planners), mcg-nf, og-nf (with the "
+                     "nearest-frontier planner)")
+          ->capture_default_str();
+      sub.add_option("--planners", args->planners,
+                     "comma-separated planners: csqmi, nearest-frontier (each runs with every mode; a method is the "
+                     "mode, with -nf for the nearest-frontier planner: mcg, og, mcg-nf, og-nf)")
+          ->capture_default_str();
       sub.add_option("--jobs", args->jobs, "trials run at once (default: thread budget / threads per trial)");
       sub.add_option("--seed", args->seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();
       sub.add_flag("--skip-auc", args->skip_auc, "skip the windowed vs windowless AUC study");
@@ -139,17 +148,39 @@ const Command kEvaluate{
         if (args->starts > static_cast<int>(world.starts.size()))
           throw std::invalid_argument("--starts " + std::to_string(args->starts) + ": world " + world.name + " declares " +
                                       std::to_string(world.starts.size()) + " start poses");
-        std::vector<std::string> modes;
+        // Methods, named as report.py names them: every mode of --modes with every planner of
+        // --planners; a mode given as mcg-nf or og-nf is that mode with the nearest-frontier planner only.
+        struct Method {
+          std::string name, mode, planner;
+        };
+        std::vector<Method> methods;
         {
-          std::stringstream ss(args->modes);
-          std::string m;
-          while (std::getline(ss, m, ','))
-            if (m == "mcg" || m == "og")
-              modes.push_back(m);
+          std::vector<std::string> planners;
+          std::stringstream ps(args->planners);
+          for (std::string p; std::getline(ps, p, ',');)
+            if (p == "csqmi" || p == "nearest-frontier")
+              planners.push_back(p);
             else
-              throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg or og)");
+              throw std::invalid_argument("--planners: unknown planner '" + p + "' (csqmi or nearest-frontier)");
+          if (planners.empty()) throw std::invalid_argument("--planners: no planner given");
+          auto add = [&](const std::string& mode, const std::string& planner) {
+            const std::string name = planner == "csqmi" ? mode : mode + "-nf";
+            for (const auto& m : methods)
+              if (m.name == name) return;
+            methods.push_back({name, mode, planner});
+          };
+          std::stringstream ms(args->modes);
+          for (std::string m; std::getline(ms, m, ',');) {
+            if (m == "mcg" || m == "og") {
+              for (const auto& p : planners) add(m, p);
+            } else if (m == "mcg-nf" || m == "og-nf") {
+              add(m.substr(0, m.size() - 3), "nearest-frontier");
+            } else {
+              throw std::invalid_argument("--modes: unknown method '" + m + "' (mcg, og, mcg-nf or og-nf)");
+            }
+          }
+          if (methods.empty()) throw std::invalid_argument("--modes: no method given");
         }
-        if (modes.empty()) throw std::invalid_argument("--modes: no method given");
         if (args->rd_only) {
           fs::create_directories(args->out);
           rate_distortion_sweep(runtime, world, *args);
@@ -166,14 +197,16 @@ const Command kEvaluate{
         };
         std::deque<Trial> queue;
         const std::string exe = self_exe();
-        for (int k = 0; k < args->starts; ++k)
-          for (int i = 0; i < args->trials; ++i)
-            for (const auto& m : modes) {
+        // Seed by seed: a campaign cut short holds every start and method for its first seeds.
+        for (int i = 0; i < args->trials; ++i)
+          for (int k = 0; k < args->starts; ++k)
+            for (const auto& m : methods) {
               Trial t;
-              t.name = m + "-s" + std::to_string(k) + "-t" + std::to_string(i);
+              t.name = m.name + "-s" + std::to_string(k) + "-t" + std::to_string(i);
               const std::string dir = (fs::path(args->out) / "trials" / t.name).string();
               t.argv = {exe, "-q", "--backend", globals.backend, "--threads", std::to_string(threads_per_trial),
-                        "explore", "--world", args->world, "--mode", m, "--start", std::to_string(k),
+                        "explore", "--world", args->world, "--mode", m.mode, "--planner", m.planner,
+                        "--start", std::to_string(k),
                         "--seed", std::to_string(args->seed + static_cast<std::uint64_t>(i)),
                         "--duration", std::to_string(args->duration_s), "--out", dir, "--no-plots",
                         "--after-complete", args->after_complete,
