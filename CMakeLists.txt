@@ -92,6 +92,7 @@ target_compile_definitions(gmmx_build_info_values PRIVATE GMMX_BUILD_TYPE="${CMA
 # pipeline/: the system. It sees runtime/ only.
 file(GLOB_RECURSE GMMX_PIPELINE_SOURCES CONFIGURE_DEPENDS pipeline/*.cpp)
 list(FILTER GMMX_PIPELINE_SOURCES EXCLUDE REGEX "/pipeline/ros/")  # optional: cmake/GmmxRos.cmake
+list(FILTER GMMX_PIPELINE_SOURCES EXCLUDE REGEX "/pipeline/team/dds/")  # optional: cmake/GmmxDds.cmake
 add_library(gmmx_pipeline STATIC ${GMMX_PIPELINE_SOURCES})
 target_link_libraries(gmmx_pipeline PUBLIC gmmx_runtime Eigen3::Eigen TBB::tbb nlohmann_json::nlohmann_json
                                     PRIVATE embree nanoflann::nanoflann ${OCTOMAP_LIBRARIES} ZLIB::ZLIB BZip2::BZip2)
@@ -99,13 +100,20 @@ target_include_directories(gmmx_pipeline PRIVATE ${OCTOMAP_INCLUDE_DIRS})
 target_compile_definitions(gmmx_pipeline PRIVATE GMMX_VERSION_STRING="${PROJECT_VERSION}")
 gmmx_set_target_properties(gmmx_pipeline)
 include(GmmxRos)
+include(GmmxDds)
 
 # tools/: the gmmx command line.
 file(GLOB GMMX_CLI_SOURCES CONFIGURE_DEPENDS tools/gmmx/*.cpp)
+if(NOT GMMX_HAVE_DDS)
+  list(FILTER GMMX_CLI_SOURCES EXCLUDE REGEX "/cmd_(robot|base|team)\\.cpp$")
+endif()
 add_executable(gmmx ${GMMX_CLI_SOURCES})
 target_link_libraries(gmmx PRIVATE gmmx_pipeline gmmx_build_info_values CLI11::CLI11 nlohmann_json::nlohmann_json)
 if(GMMX_HAVE_ROSBAG)
   target_link_libraries(gmmx PRIVATE gmmx_ros_bag)
+endif()
+if(GMMX_HAVE_DDS)
+  target_link_libraries(gmmx PRIVATE gmmx_team)
 endif()
 gmmx_set_target_properties(gmmx)
 

@@ -81,3 +81,8 @@ if(GMMX_HAVE_ROSCPP)
                              GMMX_NODE_PROBE="$<TARGET_FILE:gmmx_node_probe>")
   add_dependencies(test_gmmx_node gmmx_node gmmx_node_probe)
 endif()
+
+# Team tests over DDS (cmake/GmmxDds.cmake): without Cyclone DDS they report their tests as skipped.
+if(GMMX_HAVE_DDS)
+  target_compile_definitions(test_team PRIVATE GMMX_HAVE_DDS=1)
+endif()

@@ -264,7 +264,10 @@ struct Explorer::State {
 
   /// The robot's transmissions since the last tick go on the link (the ledger counts them).
   void send_outbox() {
-    for (const auto& m : robot.take_outbox()) ledger.record(method, m.bytes, m.t);
+    for (const auto& m : robot.take_outbox()) {
+      ledger.record(method, m.bytes, m.t);
+      if (observer.message) observer.message(m);
+    }
   }
 
   void record_metrics() {
@@ -409,6 +412,7 @@ struct Explorer::State {
     }
     t = next_t;
     sense_and_map();
+    if (observer.tick && !observer.tick(t, trajectory.at(t - trajectory_t0), robot)) done = true;
     if (t + 1e-9 >= next_plan_t) {
       plan();
       next_plan_t += cfg.onboard.planner.primitives.replan_period_s;

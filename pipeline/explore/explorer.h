@@ -97,6 +97,12 @@ struct ExplorerObserver {
   std::function<void(const Frame&)> frame;  ///< each simulated frame, before the onboard module sees it
   /// each adopted planning round: the state it planned from and its result
   std::function<void(const planner::State&, const planner::PlanResult&)> plan;
+  /// each message of the robot's outbox, after the ledger has counted it (a transport sends it)
+  std::function<void(const onboard::OutboxMessage&)> message;
+  /// step mode, once per tick after the mapping and before a planning round: the time, the vehicle's
+  /// state and the onboard module, for a team transport that merges peers' keyframes and sets their
+  /// states (pipeline/team). Returning false ends the run.
+  std::function<bool(double t, const planner::State&, onboard::Onboard&)> tick;
 };
 
 class Explorer {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
 #include <utility>
 
 #include "pipeline/map/reconstruction.h"
@@ -220,6 +221,9 @@ planner::PlanResult Onboard::plan(const planner::State& state) { return plan(loc
 
 planner::PlanResult Onboard::plan(const GridView& grid, const planner::State& state) {
   planner::PlanResult r = planner_.plan(grid, cfg_.bounds, state);
+  last_coordination_ = {};
+  if (!peers_.empty())
+    last_coordination_ = coordinate(r, state, peers_, coordination_, cfg_.planner.primitives.stop_duration_s);
   // Completion: the memory reaches no live frontier from the vehicle (NaN: not asked this round,
   // e.g. the local grid still had frontiers in Fallback mode).
   const double d = r.memory_frontier_distance_m;
@@ -238,6 +242,33 @@ void Onboard::return_home(bool on) {
 std::optional<ScanTraversal> Onboard::last_raw_traversal() const {
   if (!raw_traced_) return std::nullopt;
   return local_.last_traversal();
+}
+
+bool Onboard::merge_keyframe(Keyframe keyframe) {
+  if (cfg_.mode != MapMode::Mcg) throw std::invalid_argument("Onboard::merge_keyframe: peers' keyframes need MCG mode");
+  if (keyframe.id < next_keyframe_id_)
+    throw std::invalid_argument("Onboard::merge_keyframe: id " + std::to_string(keyframe.id) + " is one of the robot's own");
+  if (!merged_ids_.insert(keyframe.id).second) return false;
+  rt::ScopedTimer timer(&runtime_.profiler(), "map.merge");
+  // Its samples lie within r_max of its origin (free ones at r_max): insert it where they can reach
+  // the grid.
+  const GridSpec& spec = local_.spec();
+  const Eigen::Vector3f lo = spec.origin;
+  const Eigen::Vector3f hi = spec.origin + spec.resolution_m * spec.dims.cast<float>();
+  const Eigen::Vector3f origin = keyframe.T_W_S.translation().cast<float>();
+  const Eigen::Vector3f gap = (lo - origin).cwiseMax(origin - hi).cwiseMax(0.0f);
+  if (gap.norm() <= cfg_.sensor.r_max() + spec.resolution_m) {
+    insert_keyframe(runtime_, keyframe, local_, reconstruction_options(cfg_));
+    raw_traced_ = false;  // the grid's last traversal is now this keyframe's, not the frame's
+  }
+  map_.add(std::move(keyframe));
+  return true;
+}
+
+void Onboard::set_peers(std::vector<PeerState> peers, const CoordinationConfig& config) {
+  config.validate();
+  peers_ = std::move(peers);
+  coordination_ = config;
 }
 
 std::vector<OutboxMessage> Onboard::take_outbox() { return std::exchange(outbox_, {}); }

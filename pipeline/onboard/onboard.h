@@ -25,6 +25,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,7 @@
 #include "pipeline/map/scan_rays.h"
 #include "pipeline/mapping/mapping_config.h"
 #include "pipeline/mapping/scan_split.h"
+#include "pipeline/onboard/coordination.h"
 #include "pipeline/planner/planner.h"
 #include "pipeline/sensor_model.h"
 #include "pipeline/types.h"
@@ -139,6 +141,17 @@ class Onboard {
   /// Messages produced since the last call, oldest first.
   std::vector<OutboxMessage> take_outbox();
 
+  /// Team (docs/team.md): a keyframe of a peer's map enters the GMM map (where the keyframe policy
+  /// and later reconstructions see it) and, when it can reach the local grid, the grid (by
+  /// resampling and ray tracing, as the robot's own keyframes). Its id must differ from the robot's
+  /// own (0, 1, 2, ...; pipeline/team gives peers' keyframes ids from 2^40 on). Returns false, and
+  /// changes nothing, for an id merged before. Throws std::invalid_argument in OG mode.
+  bool merge_keyframe(Keyframe keyframe);
+  std::size_t keyframes_merged() const { return merged_ids_.size(); }
+  /// Peers' latest reported states: each plan() is then coordinated with them (coordination.h).
+  void set_peers(std::vector<PeerState> peers, const CoordinationConfig& config);
+  const CoordinationReport& last_coordination() const { return last_coordination_; }
+
   /// No reachable frontier for complete_after_rounds rounds (see the file comment).
   bool exploration_complete() const { return complete_; }
   /// Switches the planner to flying home (after completion, or whenever the mission says so).
@@ -171,6 +184,10 @@ class Onboard {
   planner::Planner planner_;
   std::vector<OutboxMessage> outbox_;
   std::uint64_t next_keyframe_id_ = 0;
+  std::set<std::uint64_t> merged_ids_;
+  std::vector<PeerState> peers_;
+  CoordinationConfig coordination_;
+  CoordinationReport last_coordination_;
   int rounds_without_frontier_ = 0;
   bool complete_ = false;
   bool returning_ = false;
