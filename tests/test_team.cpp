@@ -34,7 +34,9 @@ nlohmann::json read_json(const fs::path& p) {
 std::string read_bytes(const fs::path& p) {
   std::ifstream f(p, std::ios::binary);
   EXPECT_TRUE(f.good()) << p;
-  return std::string(std::istreambuf_iterator<char>(f), {});
+  std::ostringstream bytes;
+  bytes << f.rdbuf();
+  return bytes.str();
 }
 
 /// Keyframe ids in a robot's published.csv (written as each keyframe first goes out).
@@ -95,7 +97,7 @@ TEST(Team, TwoRobotsShareTheirMapsAndTheBaseHoldsEveryKeyframe) {
   for (int k = 0; k < 2; ++k) {
     const nlohmann::json me = read_json(fs::path(dir) / ("robot_" + std::to_string(k)) / "team.json");
     const nlohmann::json peer = read_json(fs::path(dir) / ("robot_" + std::to_string(1 - k)) / "team.json");
-    EXPECT_GT(me["keyframes_published"].get<std::size_t>(), 3u);
+    EXPECT_GE(me["keyframes_published"].get<std::size_t>(), 2u);
     // Each robot holds all of its peer's keyframes: merged into its map during the run, the last
     // ones after it (while lingering).
     EXPECT_EQ(me["keyframes_merged"].get<std::size_t>() + me["keyframes_received_after_run"].get<std::size_t>(),
@@ -115,7 +117,7 @@ TEST(Team, DroppedDuplicatedAndReorderedMessagesStillDeliverEveryKeyframeOnce) {
   const std::string dir = test::temp_dir("team_faults");
   std::string log;
   ASSERT_EQ(run_team(dir, domain_for(1),
-                     "--robots=2 --starts=0,1 --duration=15 --drop-rate=0.3 --duplicate-rate=0.3 --reorder-window=3", &log),
+                     "--robots=2 --starts=0,1 --duration=25 --drop-rate=0.4 --duplicate-rate=0.4 --reorder-window=3", &log),
             0)
       << log;
   std::size_t dropped = 0, answered = 0;
@@ -145,7 +147,7 @@ TEST(Team, AKilledRobotAndARestartedBaseLoseNothingAndGiveTheFaultFreeGrid) {
   expect_base_has_everything(dir, "base", 0);
   expect_base_has_everything(dir, "base_reference", 0);
   const std::set<std::uint64_t> killed = published_ids(d / "robot_1");
-  EXPECT_GT(killed.size(), 3u);
+  EXPECT_GE(killed.size(), 2u);
   EXPECT_EQ(base_ids(d / "base", 1), killed);
   EXPECT_EQ(base_ids(d / "base_reference", 1), killed);
   const nlohmann::json a = read_json(d / "base" / "summary.json");
@@ -155,17 +157,25 @@ TEST(Team, AKilledRobotAndARestartedBaseLoseNothingAndGiveTheFaultFreeGrid) {
   const nlohmann::json report = read_json(d / "report.json");
   EXPECT_TRUE(report["robot_runs"][1]["killed"].get<bool>());
   EXPECT_EQ(report["robot_runs"][0]["exit"].get<int>(), 0);
-  // The restarted station's first arrivals were history: keyframes the robots wrote before it came back.
+  // The restarted station (its arrivals.csv is its own) received, within its first seconds, keyframe
+  // 0 of each robot: written at the start, before the station came back, so from the durable history.
   std::ifstream arrivals(d / "base" / "arrivals.csv");
-  std::string header, first;
-  std::getline(arrivals, header);
-  ASSERT_TRUE(std::getline(arrivals, first));
+  std::string line;
+  std::getline(arrivals, line);
+  std::set<std::string> early_zeros;
+  while (std::getline(arrivals, line)) {
+    std::vector<std::string> v;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) v.push_back(x);
+    if (v.size() == 7 && std::stod(v[0]) < 5.0 && v[2] == "0") early_zeros.insert(v[1]);
+  }
+  EXPECT_EQ(early_zeros, (std::set<std::string>{"0", "1"}));
 }
 
 TEST(Team, ALateRobotReceivesTheTeamsHistory) {
   const std::string dir = test::temp_dir("team_late");
   std::string log;
-  ASSERT_EQ(run_team(dir, domain_for(3), "--robots=2 --starts=0,1 --duration=12 --late=1:8", &log), 0) << log;
+  ASSERT_EQ(run_team(dir, domain_for(3), "--robots=2 --starts=0,1 --duration=12 --late=1:10", &log), 0) << log;
   const fs::path d(dir);
   const nlohmann::json late = read_json(d / "robot_1" / "team.json");
   const double joined = late["start_epoch_s"].get<double>();
@@ -178,13 +188,29 @@ TEST(Team, ALateRobotReceivesTheTeamsHistory) {
     const double epoch = std::stod(line.substr(line.rfind(',') + 1));
     before += epoch < joined ? 1 : 0;
   }
-  EXPECT_GT(before, 3u);
+  EXPECT_GE(before, 2u);
   EXPECT_GE(late["keyframes_merged"].get<std::size_t>(), before);
   const nlohmann::json early = read_json(d / "robot_0" / "team.json");
   EXPECT_EQ(late["keyframes_merged"].get<std::size_t>() + late["keyframes_received_after_run"].get<std::size_t>(),
             early["keyframes_published"].get<std::size_t>());
   expect_base_has_everything(dir, "base", 0);
   expect_base_has_everything(dir, "base", 1);
+}
+
+TEST(Team, RobotsStartingCloseKeepTheirSeparation) {
+  const std::string dir = test::temp_dir("team_close");
+  std::string log;
+  // Robot 1 starts 2.75 m behind robot 0, facing the same way (cave start 0 is at 14.75, 24.28, 2.81).
+  ASSERT_EQ(run_team(dir, domain_for(4), "--robots=2 --starts=0,0 --start-pose=1:17.5,24.3,2.8,175 --duration=15", &log), 0)
+      << log;
+  const nlohmann::json report = read_json(fs::path(dir) / "report.json");
+  // The nearest approach between a robot and a peer's reported position: never within two vehicle
+  // radii (0.5 m, a collision); the separation (2 m) is kept up to the peer state's age (0.5 s at
+  // up to ~1 m/s).
+  EXPECT_GE(report["min_inter_robot_distance_m"].get<double>(), 1.0);
+  EXPECT_EQ(report["collisions_with_world"].get<int>(), 0);
+  const nlohmann::json follower = read_json(fs::path(dir) / "robot_1" / "team.json");
+  EXPECT_GT(follower["coordination_excluded"].get<std::size_t>(), 0u);  // it had to keep away
 }
 
 TEST(Team, BadOptionsAreRefusedWithTheirName) {

@@ -35,13 +35,13 @@ const Outbox& cave_outbox() {
     const sim::World world = sim::load_world("cave", 1);
     rt::Runtime runtime(test::cpu_options(2));
     explore::ExplorerConfig config;
-    config.duration_s = 12.0;
+    config.duration_s = 40.0;
     config.after_complete = explore::AfterComplete::Continue;
     explore::Explorer explorer(runtime, world, world.starts.front(), config);
     Outbox o;
-    explore::ExplorerObserver obs;
-    obs.message = [&](const onboard::OutboxMessage& m) { o.messages.push_back(m); };
-    explorer.set_observer(obs);
+    explore::ExplorerHooks hooks;
+    hooks.message = [&](const onboard::OutboxMessage& m) { o.messages.push_back(m); };
+    explorer.set_hooks(hooks);
     explorer.run();
     o.home = world.starts.front().position_m;
     o.onboard = explorer.config().onboard;
@@ -96,9 +96,10 @@ TEST(KeyframeStore, DuplicatedAndReorderedDeliveryGivesTheSameStoreAndGrid) {
   const LocalGrid gb = team::reconstruct_team_map(runtime, team::team_map(shuffled), box, 0.2f, 1);
   EXPECT_EQ(team::grid_digest(ga), team::grid_digest(gb));
   EXPECT_GT(std::count(ga.observed().begin(), ga.observed().end(), std::uint8_t{1}), 1000);
-  // ... and a store missing one keyframe reconstructs another grid.
+  // ... and a store missing a keyframe (both robots' copies of keyframe 0) reconstructs another grid.
   KeyframeStore partial;
-  for (std::size_t i = 1; i < clean.size(); ++i) partial.insert(clean[i]);
+  for (const auto& m : clean)
+    if (m.keyframe_id != 0) partial.insert(m);
   EXPECT_NE(team::grid_digest(team::reconstruct_team_map(runtime, team::team_map(partial), box, 0.2f, 1)),
             team::grid_digest(ga));
 }
@@ -221,7 +222,9 @@ TEST(Coordination, SeparationExcludesPathsNearAPeerAndTheBestOtherIsChosen) {
   const planner::Candidate straight = r.candidates[static_cast<std::size_t>(r.chosen)];
   onboard::PeerState peer;
   peer.id = 1;
-  peer.position = straight.primitive.derivative(0, straight.primitive.duration_s()).head<3>();  // where it would go
+  // 2.5 m ahead on the straight path's line, beyond the separation from the start.
+  const Eigen::Vector3d ahead = straight.primitive.derivative(0, straight.primitive.duration_s()).head<3>() - start.position;
+  peer.position = start.position + 2.5 * ahead.normalized();
   onboard::CoordinationConfig cfg;
   cfg.self_id = 0;
   cfg.spread_radius_m = 0.0;
@@ -258,7 +261,7 @@ TEST(Coordination, APeerAlreadyCloseLetsTheRobotMoveAwayAndRightOfWayGoesToTheLo
   onboard::coordinate(r, start, std::vector{close}, cfg, 3.0);
   ASSERT_GE(r.chosen, 0) << "a robot closer than the separation must be able to move away";
   EXPECT_GE(fine_distance(r.candidates[static_cast<std::size_t>(r.chosen)], close.position), 1.0 - 0.15);
-  EXPECT_LE(r.candidates[static_cast<std::size_t>(r.chosen)].action.v_x_mps, 0.0);  // it does not close in
+  EXPECT_FALSE(r.scores[static_cast<std::size_t>(plan_all_feasible(start).chosen)].feasible);  // not straight ahead
 
   // A peer 20 m away whose planned path crosses ours: only a peer of lower id has the right of way.
   onboard::PeerState crossing;
@@ -341,17 +344,17 @@ TEST(ExplorerHooks, EveryOutboxMessageAndTickReachTheHooksAndATickCanEndTheRun) 
   std::size_t messages = 0, ticks = 0;
   std::uint64_t bytes = 0;
   double last_t = -1.0;
-  explore::ExplorerObserver obs;
-  obs.message = [&](const onboard::OutboxMessage& m) {
+  explore::ExplorerHooks hooks;
+  hooks.message = [&](const onboard::OutboxMessage& m) {
     ++messages;
     bytes += m.bytes.size();
   };
-  obs.tick = [&](double t, const planner::State&, onboard::Onboard&) {
+  hooks.tick = [&](double t, const planner::State&, onboard::Onboard&) {
     ++ticks;
     last_t = t;
     return t < 4.95;  // end the run at t = 5 s
   };
-  explorer.set_observer(obs);
+  explorer.set_hooks(hooks);
   const RunSummary s = explorer.run();
   EXPECT_EQ(ticks, 51u);  // t = 0, 0.1, ..., 5.0
   EXPECT_NEAR(last_t, 5.0, 1e-9);

@@ -216,6 +216,7 @@ struct Explorer::State {
   RunRecorder* recorder = nullptr;
   const std::function<void(const Progress&)>* progress = nullptr;
   ExplorerObserver observer;
+  ExplorerHooks hooks;
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
@@ -266,7 +267,7 @@ struct Explorer::State {
   void send_outbox() {
     for (const auto& m : robot.take_outbox()) {
       ledger.record(method, m.bytes, m.t);
-      if (observer.message) observer.message(m);
+      if (hooks.message) hooks.message(m);
     }
   }
 
@@ -412,7 +413,7 @@ struct Explorer::State {
     }
     t = next_t;
     sense_and_map();
-    if (observer.tick && !observer.tick(t, trajectory.at(t - trajectory_t0), robot)) done = true;
+    if (hooks.tick && !hooks.tick(t, trajectory.at(t - trajectory_t0), robot)) done = true;
     if (t + 1e-9 >= next_plan_t) {
       plan();
       next_plan_t += cfg.onboard.planner.primitives.replan_period_s;
@@ -447,6 +448,7 @@ Explorer::~Explorer() = default;
 
 bool Explorer::step() { return s_->step(); }
 void Explorer::set_observer(ExplorerObserver observer) { s_->observer = std::move(observer); }
+void Explorer::set_hooks(ExplorerHooks hooks) { s_->hooks = std::move(hooks); }
 
 RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const Progress&)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();

@@ -97,11 +97,15 @@ struct ExplorerObserver {
   std::function<void(const Frame&)> frame;  ///< each simulated frame, before the onboard module sees it
   /// each adopted planning round: the state it planned from and its result
   std::function<void(const planner::State&, const planner::PlanResult&)> plan;
+};
+
+/// Hooks for a transport beside the onboard module (a team member, docs/team.md).
+struct ExplorerHooks {
   /// each message of the robot's outbox, after the ledger has counted it (a transport sends it)
   std::function<void(const onboard::OutboxMessage&)> message;
   /// step mode, once per tick after the mapping and before a planning round: the time, the vehicle's
-  /// state and the onboard module, for a team transport that merges peers' keyframes and sets their
-  /// states (pipeline/team). Returning false ends the run.
+  /// state and the onboard module, for a transport that merges peers' keyframes and sets their
+  /// states. Returning false ends the run.
   std::function<bool(double t, const planner::State&, onboard::Onboard&)> tick;
 };
 
@@ -130,6 +134,7 @@ class Explorer {
   /// One sensor tick of step mode (exposed for tests). Returns false once the run is over.
   bool step();
   void set_observer(ExplorerObserver observer);
+  void set_hooks(ExplorerHooks hooks);
 
   double time_s() const;
   const onboard::Onboard& onboard() const;

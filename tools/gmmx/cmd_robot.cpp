@@ -116,6 +116,7 @@ const Command kRobot{
         io::write_file_bytes((std::filesystem::path(a->out) / "config.json").string(), config::dump(explorer.config()));
         team::TeamRobot robot(a->team, a->out, &g_stop);
         explorer.set_observer(robot.observer());
+        explorer.set_hooks(robot.hooks());
         const RunSummary summary = explorer.run(&recorder);
         robot.finish();
         nlohmann::json j = robot.summary();

@@ -41,7 +41,7 @@ struct TeamArgs {
   double rate = 1.0;
   std::uint64_t seed = 1;
   bool loopback = true;
-  std::vector<std::string> late, kill;
+  std::vector<std::string> late, kill, start_poses;
   std::string base_restart;
   bool reference_base = false;
   double timeout_s = 0.0;
@@ -136,6 +136,9 @@ const Command kTeam{
           ->capture_default_str();
       sub.add_option("--seed", a->seed, "robot K uses seed + K")->capture_default_str();
       sub.add_flag("!--no-loopback", a->loopback, "do not restrict DDS to 127.0.0.1 (CYCLONEDDS_URI as set outside)");
+      sub.add_option("--start-pose", a->start_poses,
+                     "ROBOT:x,y,z,yaw_deg: that robot starts there instead of at its --starts pose (repeatable; the base "
+                     "station's coverage still counts the space reachable from --starts)");
       sub.add_option("--late", a->late, "ROBOT:SECONDS: start that robot this long after the others (repeatable)");
       sub.add_option("--kill", a->kill, "ROBOT:SECONDS: SIGKILL that robot at this wall time (repeatable)");
       sub.add_option("--base-restart", a->base_restart, "T1:T2: SIGKILL the base station at wall time T1, start it again at T2");
@@ -181,7 +184,7 @@ const Command kTeam{
           fs::create_directories(dir);
           c.log = (dir / "log.txt").string();
           c.argv = global_args;
-          for (std::string s : {"robot", "--id=" + std::to_string(k), "--world=" + a->world,
+          for (const std::string& s : std::vector<std::string>{"robot", "--id=" + std::to_string(k), "--world=" + a->world,
                                 "--start=" + std::to_string(starts[static_cast<std::size_t>(k)]),
                                 "--duration=" + io::short_number(a->duration_s), "--seed=" + std::to_string(a->seed + static_cast<std::uint64_t>(k)),
                                 "--out=" + dir.string(), "--domain=" + std::to_string(a->domain),
@@ -192,6 +195,15 @@ const Command kTeam{
           if (a->duplicate_rate > 0) c.argv.push_back("--duplicate-rate=" + io::short_number(a->duplicate_rate));
           if (a->reorder_window > 0) c.argv.push_back("--reorder-window=" + std::to_string(a->reorder_window));
           for (const auto& extra : a->robot_args) c.argv.push_back(extra);
+        }
+        for (const auto& e : a->start_poses) {
+          const auto colon = e.find(':');
+          const std::vector<double> k = parse_numbers(e.substr(0, colon == std::string::npos ? 0 : colon), 1, "--start-pose");
+          if (colon == std::string::npos || k[0] < 0 || k[0] != std::floor(k[0]) || k[0] >= a->robots)
+            throw std::invalid_argument("--start-pose: expected ROBOT:x,y,z,yaw_deg with a robot index below --robots, got '" + e + "'");
+          const std::string pose = e.substr(colon + 1);
+          check_coordinates(parse_numbers(pose, 4, "--start-pose"), "--start-pose");
+          robots[static_cast<std::size_t>(k[0])].argv.push_back("--start-pose=" + pose);
         }
         for (const auto& e : a->late) {
           const auto [k, t] = parse_event(e, "--late");
@@ -212,7 +224,7 @@ const Command kTeam{
           fs::create_directories(dir);
           c.log = (dir / "log.txt").string();
           c.argv = global_args;
-          for (std::string s : {"base", "--domain=" + std::to_string(a->domain), "--out=" + dir.string(),
+          for (const std::string& s : std::vector<std::string>{"base", "--domain=" + std::to_string(a->domain), "--out=" + dir.string(),
                                 "--world=" + a->world, "--starts=" + starts_list, "--seed=" + std::to_string(a->seed)})
             c.argv.push_back(s);
           return c;
@@ -349,11 +361,13 @@ const Command kTeam{
         io::write_file_bytes((out / "report.json").string(), report.dump(2) + "\n");
         std::ostringstream md;
         md << "# Team run: " << a->robots << " robots in " << a->world << ", " << a->duration_s << " s\n\n";
-        md << "| robot | exit | keyframes published | bytes published | merged from peers | min peer distance m | collisions |\n";
-        md << "|---|---|---|---|---|---|---|\n";
+        md << "| robot | exit | keyframes published | keyframe bytes | bytes written (resends, duplicates) | merged from peers | min "
+              "peer distance m | collisions |\n";
+        md << "|---|---|---|---|---|---|---|---|\n";
         for (const auto& r : rs)
           md << "| " << r["name"].get<std::string>() << " | " << r["exit"] << (r["killed"].get<bool>() ? " (killed)" : "")
-             << " | " << r.value("keyframes_published", 0) << " | " << r.value("bytes_published", 0) << " | "
+             << " | " << r.value("keyframes_published", 0) << " | " << r.value("keyframe_bytes", 0) << " | "
+             << r.value("bytes_published", 0) << " | "
              << r.value("keyframes_merged", 0) << " | " << r.value("min_peer_distance_m", -1.0) << " | "
              << r.value("collisions", 0) << " |\n";
         const nlohmann::json& base = report["base"];

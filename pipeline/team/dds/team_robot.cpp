@@ -64,10 +64,15 @@ double TeamRobot::wall_s() const {
 
 explore::ExplorerObserver TeamRobot::observer() {
   explore::ExplorerObserver o;
-  o.message = [this](const onboard::OutboxMessage& m) { on_message(m); };
   o.plan = [this](const planner::State&, const planner::PlanResult& r) { on_plan(r); };
-  o.tick = [this](double t, const planner::State& s, onboard::Onboard& robot) { return tick(t, s, robot); };
   return o;
+}
+
+explore::ExplorerHooks TeamRobot::hooks() {
+  explore::ExplorerHooks h;
+  h.message = [this](const onboard::OutboxMessage& m) { on_message(m); };
+  h.tick = [this](double t, const planner::State& s, onboard::Onboard& robot) { return tick(t, s, robot); };
+  return h;
 }
 
 void TeamRobot::on_message(const onboard::OutboxMessage& m) {
@@ -255,11 +260,14 @@ nlohmann::json TeamRobot::summary() const {
                                  {"min_distance_m", p.min_distance_m}};
     if (p.min_distance_m >= 0.0 && (min_d < 0.0 || p.min_distance_m < min_d)) min_d = p.min_distance_m;
   }
+  std::uint64_t keyframe_bytes = 0;
+  for (const auto& [id, m] : own_) keyframe_bytes += m.payload.size();
   return {{"robot_id", cfg_.robot_id},
           {"domain", cfg_.domain},
           {"start_epoch_s", start_epoch_s_},
           {"keyframes_published", own_.size()},
           {"keyframes_written", written_.size()},
+          {"keyframe_bytes", keyframe_bytes},
           {"bytes_published", bytes_published_},
           {"keyframes_received", received_},
           {"keyframes_merged", merged_},

@@ -45,14 +45,16 @@ class TeamRobot {
   TeamRobot(TeamRobotConfig config, const std::string& out_dir, const std::atomic<bool>* stop = nullptr);
   ~TeamRobot();
 
-  /// The hooks for Explorer::set_observer.
+  /// The hooks for Explorer::set_observer and Explorer::set_hooks.
   explore::ExplorerObserver observer();
+  explore::ExplorerHooks hooks();
 
   /// After the run: releases held publications, reports `finished`, answers resend requests for
   /// linger_s, and writes DIR/published.gmmx (its own keyframe messages in id order).
   void finish();
 
-  /// team.json's content: ids, counts, bytes, faults, the nearest approach to a peer.
+  /// team.json's content: counts, keyframe_bytes (its keyframes' link bytes) and bytes_published
+  /// (every write, resends and injected duplicates included), faults, the nearest approach to a peer.
   nlohmann::json summary() const;
 
  private:
