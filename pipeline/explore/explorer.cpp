@@ -233,6 +233,7 @@ struct Explorer::State {
   const std::function<void(const Progress&)>* progress = nullptr;
   ExplorerObserver observer;
   std::function<void(const link::QueuedMessage&)> delivery_observer;
+  ExplorerHooks hooks;
 
   double period_s() const { return 1.0 / cfg.lidar.rate_hz; }
 
@@ -290,6 +291,7 @@ struct Explorer::State {
         bytes = cfg.link_version == link::kVersion2 ? link::encode_keyframe_v2(sent, cfg.link_coding) : link::encode_keyframe(sent);
       }
       ledger.record(method, bytes, m.t);
+      if (hooks.message) hooks.message(onboard::OutboxMessage{m.kind, m.t, m.id, bytes});  // what goes on the link
       link_log.push_back({m.t, -1.0, m.kind, link::peek_header(bytes).version, m.id, bytes.size()});
       link_queue.push(m.kind, m.id, m.t, std::move(bytes));
     }
@@ -511,6 +513,7 @@ struct Explorer::State {
     }
     t = next_t;
     sense_and_map();
+    if (hooks.tick && !hooks.tick(t, trajectory.at(t - trajectory_t0), robot)) done = true;
     if (t + 1e-9 >= next_plan_t) {
       plan();
       next_plan_t += cfg.onboard.planner.primitives.replan_period_s;
@@ -549,6 +552,7 @@ void Explorer::set_observer(ExplorerObserver observer) { s_->observer = std::mov
 void Explorer::set_delivery_observer(std::function<void(const link::QueuedMessage&)> delivered) {
   s_->delivery_observer = std::move(delivered);
 }
+void Explorer::set_hooks(ExplorerHooks hooks) { s_->hooks = std::move(hooks); }
 
 RunSummary Explorer::run(RunRecorder* recorder, const std::function<void(const Progress&)>& progress) {
   const auto wall0 = std::chrono::steady_clock::now();

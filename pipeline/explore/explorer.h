@@ -124,6 +124,16 @@ struct LinkRecord {
   std::uint64_t bytes = 0;
 };
 
+/// Hooks for a transport beside the onboard module (a team member, docs/team.md).
+struct ExplorerHooks {
+  /// each message of the robot's outbox, after the ledger has counted it (a transport sends it)
+  std::function<void(const onboard::OutboxMessage&)> message;
+  /// step mode, once per tick after the mapping and before a planning round: the time, the vehicle's
+  /// state and the onboard module, for a transport that merges peers' keyframes and sets their
+  /// states. Returning false ends the run.
+  std::function<bool(double t, const planner::State&, onboard::Onboard&)> tick;
+};
+
 class Explorer {
  public:
   /// Throws std::invalid_argument on an invalid config or a start pose that is out of bounds, in
@@ -151,6 +161,7 @@ class Explorer {
   void set_observer(ExplorerObserver observer);
   /// Called with each message as it arrives at the base station (delivered_t set), in arrival order.
   void set_delivery_observer(std::function<void(const link::QueuedMessage&)> delivered);
+  void set_hooks(ExplorerHooks hooks);
 
   double time_s() const;
   const onboard::Onboard& onboard() const;
