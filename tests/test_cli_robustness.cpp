@@ -154,8 +154,8 @@ TEST(CliRobustness, ExploreRefusesAStartInsideASolid) {
 
 TEST(CliRobustness, AnUnknownCommandIsAnErrorEvenWithHelp) {
   std::string out;
-  EXPECT_NE(gmmx_cli("receive --help", &out), 0) << out;
-  EXPECT_THAT(out, HasSubstr("receive"));
+  EXPECT_NE(gmmx_cli("no-such-command --help", &out), 0) << out;
+  EXPECT_THAT(out, HasSubstr("no-such-command"));
 }
 
 TEST(CliRobustness, RangeErrorsDoNotPrintThreeHundredDigits) {

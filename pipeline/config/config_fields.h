@@ -114,12 +114,17 @@ GMMX_CONFIG_FIELDS(sim::LidarConfig, v("beams", c.beams); v("elevation_min_deg",
                    v("elevation_max_deg", c.elevation_max_deg); v("azimuth_samples", c.azimuth_samples);
                    v("rate_hz", c.rate_hz); v("max_range_m", c.max_range_m); v("min_range_m", c.min_range_m);
                    v("range_noise_std_m", c.range_noise_std_m); v("seed", c.seed); v("trace_mode", c.trace_mode););
+GMMX_CONFIG_FIELDS(link::Quantisation, v("mean_step_m", c.mean_step_m); v("log_sd_step", c.log_sd_step);
+                   v("ratio_step", c.ratio_step); v("weight_bits", c.weight_bits); v("ratio_floor_m", c.ratio_floor_m););
+GMMX_CONFIG_FIELDS(link::KeyframeCoding, v("occupied", c.occupied); v("free", c.free););
+GMMX_CONFIG_FIELDS(link::NoveltyConfig, v("max_hellinger", c.max_hellinger); v("overlap_radius_m", c.overlap_radius_m););
 GMMX_CONFIG_FIELDS(explore::ExplorerConfig, v("onboard", c.onboard); v("duration_s", c.duration_s); v("seed", c.seed);
                    v("lidar", c.lidar); v("bounds", c.bounds); v("metrics_period_s", c.metrics_period_s);
                    v("vehicle_radius_m", c.vehicle_radius_m); v("start_free_radius_m", c.start_free_radius_m);
                    v("stop_after_stuck_rounds", c.stop_after_stuck_rounds); v("after_complete", c.after_complete);
                    v("home_radius_m", c.home_radius_m); v("reachable_coverage", c.reachable_coverage);
-                   v("start_index", c.start_index););
+                   v("start_index", c.start_index); v("link_version", c.link_version); v("link_coding", c.link_coding);
+                   v("link_novelty", c.link_novelty); v("link_rate_bps", c.link_rate_bps); v("link_quality", c.link_quality););
 GMMX_CONFIG_FIELDS(ReconstructionOptions, v("seed", c.seed); v("sample_ratio", c.sample_ratio);
                    v("max_range_m", c.max_range_m); v("max_samples", c.max_samples); v("certainty", c.certainty););
 #undef GMMX_CONFIG_FIELDS
