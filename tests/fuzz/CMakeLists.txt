@@ -38,6 +38,8 @@ add_library(gmmx_decoders STATIC
   ${GMMX_ROOT}/pipeline/io/text_fields.cpp
   ${GMMX_ROOT}/pipeline/io/ply_format.cpp
   ${GMMX_ROOT}/pipeline/io/point_cloud_io.cpp
+  ${GMMX_ROOT}/pipeline/io/pcd_format.cpp
+  ${GMMX_ROOT}/pipeline/io/lzf.cpp
   ${GMMX_ROOT}/pipeline/map/link.cpp
   ${GMMX_ROOT}/pipeline/map/link_v2.cpp
   ${GMMX_ROOT}/pipeline/mapping/gmm_json.cpp
