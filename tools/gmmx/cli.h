@@ -9,6 +9,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "pipeline/keyframe.h"
 #include "pipeline/types.h"
 #include "runtime/runtime.h"
 
@@ -58,6 +59,11 @@ void check_coordinates(const std::vector<double>& values, const std::string& opt
 /// Parses "xmin,ymin,zmin,xmax,ymax,zmax" for --box: six coordinates within the input limit, every
 /// max above its min; throws std::invalid_argument naming --box.
 Box parse_box(const std::string& text);
+
+/// map_cloud.ply at `path`: `points` samples of the keyframes' occupied GMMs (each keyframe's own
+/// stream, pipeline/map/gmm_sampling.h); nothing is written for 0 points or no occupied component.
+void write_map_cloud(rt::Runtime& runtime, const std::vector<Keyframe>& keyframes, std::size_t points,
+                     std::uint64_t seed, const std::string& path);
 
 /// Prints the runtime's per-stage profile table to stdout when --profile is given.
 void print_profile(const Globals& globals, const rt::Runtime& runtime);

@@ -94,16 +94,7 @@ nlohmann::json write_products(rt::Runtime& runtime, const team::KeyframeStore& s
   j["box"] = {box.min.x(), box.min.y(), box.min.z(), box.max.x(), box.max.y(), box.max.z()};
   j["resolution_m"] = a.resolution_m;
   j["leaves"] = write_octomap((out / "map.bt").string(), grid.view(), SensorModel{});
-  if (a.cloud_points > 0) {
-    std::vector<SampleSource> sources;
-    for (const auto& kf : keyframes)
-      if (!kf.occupied.empty()) sources.push_back({&kf.occupied, keyframe_stream(kf.id, false)});
-    if (!sources.empty()) {
-      io::PointCloud cloud;
-      cloud.points = sample_gmms(runtime, sources, a.cloud_points, a.seed).points;
-      io::write_point_cloud((out / "map_cloud.ply").string(), cloud);
-    }
-  }
+  write_map_cloud(runtime, keyframes, a.cloud_points, a.seed, (out / "map_cloud.ply").string());
   if (world) {
     // The coverage ground truth: the free space reachable from the team's starts inside the box.
     auto region = std::make_shared<CellSet>();

@@ -135,16 +135,7 @@ void write_outputs(rt::Runtime& runtime, const replay::MapRun& run, const replay
                  {"backend", runtime.describe()}};
   if (run.onboard() && !keyframes.empty()) {
     const GmmMap& map = run.onboard()->gmm_map();
-    if (a.cloud_points > 0) {
-      std::vector<SampleSource> sources;
-      for (const auto& kf : keyframes)
-        if (!kf.occupied.empty()) sources.push_back({&kf.occupied, keyframe_stream(kf.id, false)});
-      if (!sources.empty()) {
-        io::PointCloud cloud;
-        cloud.points = sample_gmms(runtime, sources, a.cloud_points, a.seed).points;
-        io::write_point_cloud((out / "map_cloud.ply").string(), cloud);
-      }
-    }
+    write_map_cloud(runtime, keyframes, a.cloud_points, a.seed, (out / "map_cloud.ply").string());
     const Box box = a.box.empty() ? replay::map_extent(map, sensor.r_max_m, a.resolution_m) : parse_box(a.box);
     j["reconstruction"] = write_reconstruction(runtime, map, box, a, sensor, (out / "map.bt").string(), quiet);
   }

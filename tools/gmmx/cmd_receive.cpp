@@ -148,16 +148,7 @@ void write_outputs(const ReceiveOptions& o, rt::Runtime& runtime, const link::St
         std::printf("receive: occupancy AUC against %s's reconstruction: %.4f (%zu occupied, %zu free cells)\n", o.compare.c_str(),
                     auc.auc, auc.positives, auc.negatives);
     }
-    if (o.cloud_points > 0) {
-      std::vector<SampleSource> sources;
-      for (const auto& k : map.keyframes())
-        if (!k.occupied.empty()) sources.push_back({&k.occupied, keyframe_stream(k.id, false)});
-      if (!sources.empty()) {
-        io::PointCloud cloud;
-        cloud.points = sample_gmms(runtime, sources, o.cloud_points, o.seed).points;
-        io::write_point_cloud((fs::path(o.out) / "map_cloud.ply").string(), cloud);
-      }
-    }
+    write_map_cloud(runtime, map.keyframes(), o.cloud_points, o.seed, (fs::path(o.out) / "map_cloud.ply").string());
   }
   const std::string path = (fs::path(o.out) / "summary.json").string();
   std::ofstream f(path);

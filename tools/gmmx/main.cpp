@@ -6,6 +6,8 @@
 #include <sstream>
 
 #include "pipeline/io/input_limits.h"
+#include "pipeline/io/point_cloud_io.h"
+#include "pipeline/map/gmm_sampling.h"
 #include "runtime/build_info.h"
 #include "tools/gmmx/cli.h"
 
@@ -83,6 +85,18 @@ void check_coordinates(const std::vector<double>& values, const std::string& opt
       throw std::invalid_argument(option + ": " + io::short_number(v) + " m is beyond +-" +
                                   io::short_number(io::input_limits().max_coordinate_m) +
                                   " m (the input limit max_coordinate_m)");
+}
+
+void write_map_cloud(rt::Runtime& runtime, const std::vector<Keyframe>& keyframes, std::size_t points,
+                     std::uint64_t seed, const std::string& path) {
+  if (points == 0) return;
+  std::vector<SampleSource> sources;
+  for (const auto& kf : keyframes)
+    if (!kf.occupied.empty()) sources.push_back({&kf.occupied, keyframe_stream(kf.id, false)});
+  if (sources.empty()) return;
+  io::PointCloud cloud;
+  cloud.points = sample_gmms(runtime, sources, points, seed).points;
+  io::write_point_cloud(path, cloud);
 }
 
 Box parse_box(const std::string& text) {
