@@ -39,7 +39,7 @@ class ThreadBudget {
       tbb::task_group tasks;
       tasks.run([&] { side(); });
       try {
-        main();
+        tbb::this_task_arena::isolate([&] { main(); });
       } catch (...) {
         try {
           tasks.wait();

@@ -2,11 +2,13 @@
 // the frontier set, the geodesic distance and the give-up rule against brute-force references; the
 // sparse memory against the dense reference (tests/reference/frontier_memory_reference.h) over random
 // fold sequences with give-ups; its memory on kilometre bounds and its memory limit; and the planner
-// following a remembered frontier once its local grid has none.
+// following a remembered frontier once its local grid has none. The A* queue (monotone_queue.h)
+// against a binary heap.
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <queue>
 #include <set>
 #include <stdexcept>
 #include <string>
@@ -17,6 +19,7 @@
 
 #include "reference/frontier_memory_reference.h"
 #include "pipeline/planner/frontier_memory.h"
+#include "pipeline/planner/monotone_queue.h"
 #include "pipeline/planner/planner.h"
 #include "runtime/runtime.h"
 #include "support/test_grid.h"
@@ -72,6 +75,50 @@ int brute_state(const TestGrid& g, const GridSpec& spec, int x, int y, int z) {
       }
   if (nf + no == 0) return -1;
   return no == 0 ? FrontierMemory::kFree : nf >= no ? FrontierMemory::kMixed : FrontierMemory::kOccupied;
+}
+
+TEST(MonotoneQueue, PopsInTheOrderOfABinaryHeapByKeyThenTie) {
+  // Keys on a coarse lattice (many equal keys, broken by the tie), mostly at or above the last one
+  // popped, as A* pushes them, and now and then below it; the reference is a binary heap by
+  // (key, tie), which is what the frontier memory's search used before.
+  using Item = MonotoneQueue<int>::Item;
+  auto greater = [](const Item& a, const Item& b) { return a.key > b.key || (a.key == b.key && a.tie > b.tie); };
+  for (std::uint32_t seed = 1; seed <= 20; ++seed) {
+    MonotoneQueue<int> queue;
+    std::priority_queue<Item, std::vector<Item>, decltype(greater)> reference(greater);
+    double last = 0.0;
+    int id = 0;
+    for (std::uint32_t step = 0; step < 4000; ++step) {
+      const std::uint32_t u = philox_u32(seed, step);
+      if (u % 3 != 0 || reference.empty()) {
+        const double offset = static_cast<double>((u >> 8) % 64) * 0.125;
+        const double key = (u >> 4) % 16 == 0 ? std::max(0.0, last - offset) : last + offset;
+        const std::uint64_t tie = (u >> 16) % 50;
+        queue.push(key, tie, id);
+        reference.push(Item{key, tie, id});
+        ++id;
+      } else {
+        const Item want = reference.top();
+        reference.pop();
+        const Item got = queue.pop();
+        ASSERT_EQ(got.key, want.key) << "seed " << seed << " step " << step;
+        ASSERT_EQ(got.tie, want.tie) << "seed " << seed << " step " << step;
+        last = got.key;
+      }
+      ASSERT_EQ(queue.size(), reference.size());
+    }
+    while (!reference.empty()) {
+      ASSERT_EQ(queue.pop().key, reference.top().key);
+      reference.pop();
+    }
+    EXPECT_TRUE(queue.empty());
+  }
+  MonotoneQueue<int> queue;
+  EXPECT_THROW(queue.push(-1.0, 0, 0), std::invalid_argument);
+  EXPECT_THROW(queue.push(std::nan(""), 0, 0), std::invalid_argument);
+  queue.push(-0.0, 1, 7);
+  queue.push(0.0, 0, 8);
+  EXPECT_EQ(queue.pop().value, 8);  // -0.0 and +0.0 are one key: the tie decides
 }
 
 TEST(FrontierMemory, FoldMatchesBruteForceAndNewerObservationsOverwrite) {

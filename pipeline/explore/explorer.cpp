@@ -455,18 +455,37 @@ struct Explorer::State {
     adopt(robot.plan(st), t, st);
   }
 
-  /// Moves the vehicle to time t, scans, updates the metrics grid and (through the onboard module)
-  /// the map and the local grid, and writes the trajectory and (when due) metrics rows.
-  void sense_and_map() {
-    const planner::State st = trajectory.at(t - trajectory_t0);
-    const Pose T_W_S = pose_of(st);
-
+  /// What the simulated vehicle senses at one tick: its state on the current trajectory, the
+  /// clearance to the world and the LiDAR frame. A function of the trajectory and the tick only, so
+  /// it can be computed ahead while the previous tick is mapped.
+  struct Sensed {
+    planner::State st;
     float clearance = 0.0f;
+    Frame frame;
+  };
+  std::optional<Sensed> prefetched;  ///< step mode: the next tick's sensing, computed ahead
+
+  Sensed sense(std::uint64_t k, double tk) const {
+    Sensed s;
+    s.st = trajectory.at(tk - trajectory_t0);
     {
       rt::ScopedTimer timer(&runtime.profiler(), "sim.clearance");
-      clearance = std::min(kClearanceQueryRadiusM,
-                           caster.closest_distance(st.position.cast<float>(), kClearanceQueryRadiusM));
+      s.clearance = std::min(kClearanceQueryRadiusM,
+                             caster.closest_distance(s.st.position.cast<float>(), kClearanceQueryRadiusM));
     }
+    rt::ScopedTimer timer(&runtime.profiler(), "sim.lidar");
+    s.frame = lidar.scan(caster, pose_of(s.st), tk, k, &runtime.threads());
+    return s;
+  }
+
+  /// Moves the vehicle to time t, scans, updates the metrics grid and (through the onboard module)
+  /// the map and the local grid, and writes the trajectory and (when due) metrics rows.
+  void sense_and_map() { map_sensed(sense(tick, t)); }
+
+  void map_sensed(const Sensed& sensed) {
+    const planner::State& st = sensed.st;
+    const float clearance = sensed.clearance;
+    const Frame& frame = sensed.frame;
     summary.min_clearance_m = std::min(summary.min_clearance_m, static_cast<double>(clearance));
     const bool colliding = static_cast<double>(clearance) < cfg.vehicle_radius_m;
     if (colliding && !in_collision) ++summary.collisions;
@@ -474,11 +493,6 @@ struct Explorer::State {
     summary.distance_travelled_m += (st.position - last_position).norm();
     last_position = st.position;
 
-    Frame frame;
-    {
-      rt::ScopedTimer timer(&runtime.profiler(), "sim.lidar");
-      frame = lidar.scan(caster, T_W_S, t, tick, &runtime.threads());
-    }
     if (observer.frame) observer.frame(frame);
     const onboard::PreparedScan scan = robot.prepare(frame);
     ledger.record("raw", MessageKind::RawScan, link::raw_scan_message_bytes(static_cast<std::size_t>(frame.points.cols())), t);
@@ -512,7 +526,16 @@ struct Explorer::State {
       return false;
     }
     t = next_t;
-    sense_and_map();
+    // The next tick's pose is known unless this tick plans (the plan replaces the trajectory from
+    // t on): then its sensing runs beside this tick's mapping, with the same results as in turn.
+    Sensed sensed = prefetched ? std::move(*prefetched) : sense(tick, t);
+    prefetched.reset();
+    const double after_t = static_cast<double>(tick + 1) * period_s();
+    const bool plan_due = t + 1e-9 >= next_plan_t;
+    if (runtime.threads().threads() > 1 && !plan_due && after_t <= cfg.duration_s + 1e-9)
+      runtime.threads().run_beside([&] { prefetched = sense(tick + 1, after_t); }, [&] { map_sensed(sensed); });
+    else
+      map_sensed(sensed);
     if (hooks.tick && !hooks.tick(t, trajectory.at(t - trajectory_t0), robot)) done = true;
     if (t + 1e-9 >= next_plan_t) {
       plan();

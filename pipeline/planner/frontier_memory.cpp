@@ -514,15 +514,12 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
   double radius_cells = 0.0;
   for (const Ref& t : targets) radius_cells = std::max(radius_cells, (coords(t).cast<double>() - centre).norm());
   const double h_scale = (1.0 - 1e-3) * res;
-  auto lower_bound = [&](const Ref& r) { return h_scale * std::max(0.0, (coords(r).cast<double>() - centre).norm() - radius_cells); };
-  std::vector<Item>& heap = heap_;
-  heap.clear();
-  auto linear = [&](const Ref& r) {
-    const Eigen::Vector3i c = coords(r);
-    return static_cast<std::uint64_t>(spec_.linear(c.x(), c.y(), c.z()));
-  };
-  auto push = [&](const Ref& r, float d) { heap.push_back(Item{static_cast<double>(d) + lower_bound(r), d, linear(r), r}); };
-  auto relax = [&](const Ref& j, float d, float length, std::uint32_t source) {
+  auto lower_bound = [&](const Eigen::Vector3i& c) { return h_scale * std::max(0.0, (c.cast<double>() - centre).norm() - radius_cells); };
+  MonotoneQueue<Entry>& queue = queue_;
+  queue.clear();
+  auto linear = [&](const Eigen::Vector3i& c) { return static_cast<std::uint64_t>(spec_.linear(c.x(), c.y(), c.z())); };
+  // Relaxes cell j at coarse coordinates c (linear index lin) from a cell at distance d.
+  auto relax = [&](const Ref& j, const Eigen::Vector3i& c, std::uint64_t lin, float d, float length, std::uint32_t source) {
     if (!j.valid()) return;
     Block& b = cell(j);
     if (!passable(b.state[j.cell])) return;
@@ -531,8 +528,7 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
       if (b.dist[j.cell] == kInf) touched_.push_back(j);
       b.dist[j.cell] = nd;
       b.source[j.cell] = source;
-      push(j, nd);
-      std::push_heap(heap.begin(), heap.end(), std::greater<>());
+      queue.push(static_cast<double>(nd) + lower_bound(c), lin, Entry{nd, j});
     }
   };
   for (std::size_t k = 0; k < sources.size(); ++k) {
@@ -540,18 +536,34 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
     cell(f).dist[f.cell] = 0.0f;
     cell(f).source[f.cell] = static_cast<std::uint32_t>(k);
     touched_.push_back(f);
-    push(f, 0.0f);
+    const Eigen::Vector3i c = coords(f);
+    queue.push(lower_bound(c), linear(c), Entry{0.0f, f});
   }
-  std::make_heap(heap.begin(), heap.end(), std::greater<>());
+  // Per step: its float length, its offset in a block's cells and in the region's linear index (a
+  // passable cell lies inside the region, so the offset gives its linear index exactly).
+  std::array<float, 26> step_len{};
+  std::array<int, 26> cell_offset{};
+  std::array<std::int64_t, 26> linear_offset{};
+  const auto row = static_cast<std::int64_t>(spec_.dims.x());
+  const std::int64_t layer = row * static_cast<std::int64_t>(spec_.dims.y());
+  for (std::size_t k = 0; k < steps.size(); ++k) {
+    step_len[k] = static_cast<float>(steps[k].length);
+    cell_offset[k] = local_index(steps[k].dx, steps[k].dy, steps[k].dz);
+    linear_offset[k] = steps[k].dx + row * steps[k].dy + layer * steps[k].dz;
+  }
   if (unstored_source != nullptr) {  // a source in unobserved space: its neighbours, as its pop would
     const Eigen::Vector3i& c = *unstored_source;
-    for (const Step& s : steps) relax(find(c + Eigen::Vector3i(s.dx, s.dy, s.dz)), 0.0f, static_cast<float>(s.length), 0);
+    for (std::size_t k = 0; k < steps.size(); ++k) {
+      const Eigen::Vector3i n = c + Eigen::Vector3i(steps[k].dx, steps[k].dy, steps[k].dz);
+      const Ref j = find(n);
+      if (j.valid()) relax(j, n, linear(n), 0.0f, step_len[k], 0);
+    }
   }
   std::size_t unsettled = targets.size();
-  while (!heap.empty()) {
-    std::pop_heap(heap.begin(), heap.end(), std::greater<>());
-    const Item top = heap.back();
-    heap.pop_back();
+  constexpr int m = kBlockEdge - 1;
+  while (!queue.empty()) {
+    const auto item = queue.pop();
+    const Entry top = item.value;
     Block& b = cell(top.ref);
     if (top.d > b.dist[top.ref.cell]) continue;
     if (b.flags[top.ref.cell] & kTarget) {  // settled: cleared so that a target counts once
@@ -559,7 +571,17 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
       if (--unsettled == 0) break;
     }
     const std::uint32_t source = b.source[top.ref.cell];
-    for (const Step& s : steps) relax(step(top.ref, s.dx, s.dy, s.dz), top.d, static_cast<float>(s.length), source);
+    const Eigen::Vector3i c = coords(top.ref);
+    const int l = static_cast<int>(top.ref.cell);
+    const int lx = l & m, ly = (l >> kBlockEdgeLog2) & m, lz = l >> (2 * kBlockEdgeLog2);
+    // Away from the block's faces all 26 neighbours are in the same block.
+    const bool interior = lx > 0 && lx < m && ly > 0 && ly < m && lz > 0 && lz < m;
+    for (std::size_t k = 0; k < steps.size(); ++k) {
+      const Step& s = steps[k];
+      const Ref j = interior ? Ref{top.ref.block, static_cast<std::uint32_t>(l + cell_offset[k])} : step(top.ref, s.dx, s.dy, s.dz);
+      relax(j, c + Eigen::Vector3i(s.dx, s.dy, s.dz), item.tie + static_cast<std::uint64_t>(linear_offset[k]), top.d, step_len[k],
+            source);
+    }
   }
   for (const Ref& t : targets) cell(t).flags[t.cell] = static_cast<std::uint8_t>(cell(t).flags[t.cell] & ~kTarget);
   for (std::size_t q = 0; q < queries.size(); ++q) {

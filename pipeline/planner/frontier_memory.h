@@ -43,6 +43,7 @@
 
 #include "pipeline/map/block_grid.h"
 #include "pipeline/map/grid_view.h"
+#include "pipeline/planner/monotone_queue.h"
 #include "pipeline/types.h"
 
 namespace gmmx::planner {
@@ -211,14 +212,13 @@ class FrontierMemory {
   std::vector<std::pair<Ref, std::uint8_t>> changed_;        ///< update()'s changed cells and their old states
   std::vector<Ref> dirty_;                                    ///< update()'s cells to recompute
 
-  struct Item {
-    double key;            ///< d plus the A* lower bound of the rest
-    float d;               ///< distance from the sources
-    std::uint64_t linear;  ///< spec().linear() of the cell: ties are popped in the dense grid's order
+  /// distance_at's queue entries: the distance from the sources and the cell; ordered by d plus the
+  /// A* lower bound of the rest, ties by spec().linear() of the cell (the dense grid's order).
+  struct Entry {
+    float d;
     Ref ref;
-    bool operator>(const Item& o) const { return key > o.key || (key == o.key && linear > o.linear); }
   };
-  mutable std::vector<Item> heap_;           ///< distance_at's priority queue
+  mutable MonotoneQueue<Entry> queue_;  ///< distance_at's priority queue
   mutable std::vector<Ref> touched_;         ///< the cells it set
   mutable bool has_nearest_ = false;         ///< the frontier nearest to the last call's first query ...
   mutable Eigen::Vector3i nearest_ = Eigen::Vector3i::Zero();  ///< ... at these coarse coordinates
