@@ -1,7 +1,7 @@
 // tools/scripts/report.py on a campaign of made-up trials: the coverage table's rows per start and
 // over all starts and seeds (mean and sample standard deviation computed here), methods named by
-// map mode and planner, trials that did not reach a level; and gmmx evaluate running the
-// nearest-frontier planner as a method of its own.
+// map mode and planner, trials that did not reach a level; gmmx evaluate running the
+// nearest-frontier planner as a method of its own, and --resume keeping finished trials.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -138,6 +138,31 @@ TEST(EvaluateReport, EvaluateRunsTheNearestFrontierPlannerAsAMethod) {
   EXPECT_NE(out.find("unknown planner 'astar'"), std::string::npos) << out;
   EXPECT_NE(test::run_command(std::string(GMMX_CLI) + " evaluate --modes mcg-xx --out " + dir + "/bad 2>&1", &out), 0);
   EXPECT_NE(out.find("unknown method 'mcg-xx'"), std::string::npos) << out;
+}
+
+TEST(EvaluateReport, ResumeKeepsFinishedTrialsOfTheSameSettingsAndRunsTheRest) {
+  if (!have_matplotlib()) GTEST_SKIP() << "/usr/bin/python3 with matplotlib is absent (tools/setup installs it)";
+  const std::string dir = test::temp_dir("evaluate-resume");
+  const std::string base = std::string(GMMX_CLI) + " --threads 2 evaluate --world box-room --starts 1 "
+                           "--modes mcg --skip-auc --skip-rd --out " + dir;
+  std::string out;
+  ASSERT_EQ(test::run_command(base + " --trials 1 --duration 2 2>&1", &out), 0) << out;
+  const std::string first = read(dir + "/trials/mcg-s0-t0/summary.json");
+  // A trial cut short leaves no summary.json: it is run again, the finished one is kept.
+  std::filesystem::create_directories(dir + "/trials/mcg-s0-t1");
+  out.clear();  // run_command appends
+  ASSERT_EQ(test::run_command(base + " --trials 2 --duration 2 --resume 2>&1", &out), 0) << out;
+  EXPECT_NE(out.find("1 trials of 2 s on box-room"), std::string::npos) << out;
+  EXPECT_NE(out.find("(1 finished trials kept)"), std::string::npos) << out;
+  EXPECT_EQ(read(dir + "/trials/mcg-s0-t0/summary.json"), first);
+  const auto second = nlohmann::json::parse(read(dir + "/trials/mcg-s0-t1/summary.json"));
+  EXPECT_EQ(second.at("seed"), 2);
+  // Another duration is another campaign: both trials run again.
+  out.clear();
+  ASSERT_EQ(test::run_command(base + " --trials 2 --duration 3 --resume 2>&1", &out), 0) << out;
+  EXPECT_NE(out.find("2 trials of 3 s on box-room"), std::string::npos) << out;
+  EXPECT_EQ(out.find("kept"), std::string::npos) << out;
+  EXPECT_EQ(nlohmann::json::parse(read(dir + "/trials/mcg-s0-t0/summary.json")).at("duration_s"), 3.0);
 }
 
 }  // namespace

@@ -50,7 +50,24 @@ struct EvaluateArgs {
   std::string rd_map;  ///< default: the first MCG trial's map.gmmx
   bool rd_only = false;
   bool skip_rd = false;
+  bool resume = false;
 };
+
+/// Whether DIR/summary.json is a finished trial of exactly this world, method, start, seed,
+/// duration and completion rule (--resume keeps it instead of running it again).
+bool finished_trial(const std::filesystem::path& dir, const std::string& world, const std::string& mode,
+                    const std::string& planner, int start, std::uint64_t seed, double duration_s,
+                    const std::string& after_complete) {
+  std::ifstream f(dir / "summary.json");
+  if (!f) return false;
+  try {
+    const nlohmann::json s = nlohmann::json::parse(f);
+    return s.at("world") == world && s.at("mode") == mode && s.at("planner") == planner && s.at("start") == start &&
+           s.at("seed") == seed && s.at("duration_s").get<double>() == duration_s && s.at("after_complete") == after_complete;
+  } catch (const std::exception&) {
+    return false;  // unreadable or from another version: run it again
+  }
+}
 
 /// The rate-distortion sweep of one map: DIR/rate_distortion.json and its plot.
 void rate_distortion_sweep(rt::Runtime& runtime, const sim::World& world, const EvaluateArgs& args) {
@@ -141,6 +158,9 @@ const Command kEvaluate{
       sub.add_option("--rd-map", args->rd_map, "map of the sweep (default: DIR/trials/mcg-s0-t0/map.gmmx)");
       sub.add_flag("--rd-only", args->rd_only, "only the rate-distortion sweep, on the trials already in --out (or --rd-map)");
       sub.add_flag("--skip-rd", args->skip_rd, "skip the rate-distortion sweep");
+      sub.add_flag("--resume", args->resume,
+                   "keep the trials in --out that finished with the same world, method, start, seed, duration and "
+                   "--after-complete (a campaign cut short goes on where it stopped)");
       return [args, &globals] {
         namespace fs = std::filesystem;
         rt::Runtime runtime(globals.runtime_options());
@@ -196,6 +216,7 @@ const Command kEvaluate{
           std::vector<std::string> argv;
         };
         std::deque<Trial> queue;
+        std::size_t kept = 0;
         const std::string exe = self_exe();
         // Seed by seed: a campaign cut short holds every start and method for its first seeds.
         for (int i = 0; i < args->trials; ++i)
@@ -204,18 +225,26 @@ const Command kEvaluate{
               Trial t;
               t.name = m.name + "-s" + std::to_string(k) + "-t" + std::to_string(i);
               const std::string dir = (fs::path(args->out) / "trials" / t.name).string();
+              const std::uint64_t seed = args->seed + static_cast<std::uint64_t>(i);
+              if (args->resume && finished_trial(dir, world.name, m.mode, m.planner, k, seed, args->duration_s,
+                                                 args->after_complete)) {
+                ++kept;
+                continue;
+              }
               t.argv = {exe, "-q", "--backend", globals.backend, "--threads", std::to_string(threads_per_trial),
                         "explore", "--world", args->world, "--mode", m.mode, "--planner", m.planner,
                         "--start", std::to_string(k),
-                        "--seed", std::to_string(args->seed + static_cast<std::uint64_t>(i)),
+                        "--seed", std::to_string(seed),
                         "--duration", std::to_string(args->duration_s), "--out", dir, "--no-plots",
                         "--after-complete", args->after_complete,
                         "--cloud-points", "0"};
               queue.push_back(std::move(t));
             }
         const std::size_t total = queue.size();
-        std::printf("evaluate: %zu trials of %.0f s on %s, %d at a time with %d thread(s) each\n", total,
+        std::printf("evaluate: %zu trials of %.0f s on %s, %d at a time with %d thread(s) each", total,
                     args->duration_s, world.name.c_str(), jobs, threads_per_trial);
+        if (kept > 0) std::printf(" (%zu finished trials kept)", kept);
+        std::printf("\n");
         std::map<pid_t, std::string> running;
         std::size_t finished = 0, failed = 0;
         while (!queue.empty() || !running.empty()) {
