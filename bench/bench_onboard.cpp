@@ -4,7 +4,9 @@
 // states; each benchmark iteration replays them into a fresh onboard module (setup untimed), timing
 // prepare + insert of every frame (split, recenter, reconstruction, fit, local-grid update) and
 // plan at every recorded state. Counters: ms per frame and per plan. Worlds: subt-west (40 x 40 x
-// 12 m, needs ../shared/data) and the built-in 1 km mine.
+// 12 m, needs ../shared/data) and the built-in 1 km mine. BM_ExploreStepMode: one whole 1500 s
+// step-mode exploration (harness included, as `gmmx explore` runs it; the explorer's set-up and
+// ground truth untimed) per world, counter realtime_x = simulated / wall seconds.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -100,8 +102,37 @@ void BM_OnboardReplay(benchmark::State& state, const std::string& world_name) {
                  std::to_string(rec->states.size()) + " plans");
 }
 
+void BM_ExploreStepMode(benchmark::State& state, const std::string& world_name) {
+  constexpr double kDurationS = 1500.0;
+  std::unique_ptr<sim::World> world;
+  try {
+    world = std::make_unique<sim::World>(sim::load_world(world_name, 1));
+  } catch (const std::exception& e) {
+    state.SkipWithError(("world " + world_name + " unavailable: " + e.what()).c_str());
+    return;
+  }
+  rt::Runtime runtime(options());
+  double wall_s = 0.0;
+  RunSummary summary;
+  for (auto _ : state) {
+    state.PauseTiming();
+    explore::ExplorerConfig c;
+    c.duration_s = kDurationS;
+    c.after_complete = explore::AfterComplete::Continue;
+    explore::Explorer ex(runtime, *world, world->starts.front(), c);
+    state.ResumeTiming();
+    summary = ex.run();
+    wall_s += summary.wall_s;
+  }
+  state.counters["realtime_x"] = kDurationS * static_cast<double>(state.iterations()) / wall_s;
+  state.counters["collisions"] = static_cast<double>(summary.collisions);
+  state.SetLabel(world_name + ", " + std::to_string(summary.frames) + " frames, " + std::to_string(summary.plans) + " plans");
+}
+
 BENCHMARK_CAPTURE(BM_OnboardReplay, subt_west, std::string("subt-west"))->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK_CAPTURE(BM_OnboardReplay, mine_1km, std::string("mine"))->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK_CAPTURE(BM_ExploreStepMode, subt_west, std::string("subt-west"))->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ExploreStepMode, mine_1km, std::string("mine"))->Unit(benchmark::kSecond)->Iterations(1)->UseRealTime();
 
 }  // namespace
 
