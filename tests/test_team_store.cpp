@@ -334,6 +334,71 @@ TEST(OnboardMerge, PeersKeyframesEnterTheMapAndTheLocalGridOnceEach) {
   EXPECT_THROW(og_robot.merge_keyframe(decode_keyframe(o.messages[0].bytes)), std::invalid_argument);
 }
 
+TEST(OnboardMerge, PeersKeyframesBeyondTheLocalGridEnterTheFrontierMemory) {
+  // A robot 25 m from where the peer mapped: its local grid (20 m wide) cannot hold the peer's
+  // keyframes, but its frontier memory must know that space, so that it does not fly there.
+  const Outbox& o = cave_outbox();
+  rt::Runtime runtime(test::cpu_options(2));
+  const Eigen::Vector3d away = o.home + Eigen::Vector3d(25.0, 0.0, 0.0);
+  onboard::Onboard robot(runtime, o.onboard, away);
+  onboard::OnboardConfig off = o.onboard;
+  off.planner.global_frontiers.mode = planner::GlobalFrontierMode::Off;
+  onboard::Onboard paper(runtime, off, away);
+  for (const auto& m : o.messages) {
+    Keyframe kf = decode_keyframe(m.bytes);
+    kf.id = team::team_keyframe_id(7, kf.id);
+    EXPECT_TRUE(robot.merge_keyframe(kf));
+    EXPECT_TRUE(paper.merge_keyframe(kf));
+  }
+  EXPECT_EQ(std::count(robot.local_grid().observed().begin(), robot.local_grid().observed().end(), std::uint8_t{1}), 0);
+  const planner::FrontierMemory& memory = robot.planner().frontier_memory();
+  ASSERT_TRUE(memory.initialised());
+  EXPECT_FALSE(paper.planner().frontier_memory().initialised());  // memory off: nothing folded
+  // Every keyframe's sensor origin lies in space its free mixture saw: a passable coarse cell.
+  for (const auto& m : o.messages) {
+    const Eigen::Vector3f origin = decode_keyframe(m.bytes).T_W_S.translation().cast<float>();
+    const std::uint8_t st = memory.state_at(memory.spec().cell_of(origin));
+    EXPECT_TRUE(st == planner::FrontierMemory::kFree || st == planner::FrontierMemory::kMixed)
+        << "origin " << origin.transpose() << " state " << int(st);
+  }
+  // Exactly what folding, keyframe by keyframe, the reconstruction of its reach from the keyframes
+  // merged so far gives; every known coarse cell within reach of some keyframe.
+  GmmMap peer_map(o.onboard.map, o.onboard.sensor);
+  ReconstructionOptions ro;
+  ro.seed = o.onboard.seed;
+  ro.sample_ratio = o.onboard.resample_ratio;
+  ro.certainty = o.onboard.reconstruction;
+  const Eigen::Vector3f reach = Eigen::Vector3f::Constant(o.onboard.sensor.r_max() + o.onboard.grid.resolution_m);
+  planner::FrontierMemory folded(memory.config());  // the planner's margins
+  std::vector<Eigen::Vector3f> origins;
+  for (const auto& m : o.messages) {
+    Keyframe kf = decode_keyframe(m.bytes);
+    kf.id = team::team_keyframe_id(7, kf.id);  // the resampling's counters follow the id
+    const Eigen::Vector3f origin = kf.T_W_S.translation().cast<float>();
+    origins.push_back(origin);
+    peer_map.add(std::move(kf));
+    LocalGrid seen = LocalGrid::covering(Box{origin - reach, origin + reach}, o.onboard.grid, o.onboard.sensor);
+    reconstruct_region(runtime, peer_map, seen, ro);
+    folded.update(seen.view(), o.onboard.bounds);
+  }
+  std::size_t known = 0;
+  const float coarse = memory.spec().resolution_m;
+  for (int z = 0; z < memory.spec().dims.z(); ++z)
+    for (int y = 0; y < memory.spec().dims.y(); ++y)
+      for (int x = 0; x < memory.spec().dims.x(); ++x) {
+        const std::uint8_t a = memory.state_at({x, y, z});
+        ASSERT_EQ(a, folded.state_at({x, y, z})) << x << " " << y << " " << z;
+        if (a == planner::FrontierMemory::kUnknown) continue;
+        ++known;
+        const Eigen::Vector3f c = memory.spec().center_of(x, y, z);
+        bool near = false;
+        for (const auto& origin : origins) near = near || ((c - origin).cwiseAbs().array() <= reach.array() + coarse).all();
+        ASSERT_TRUE(near) << "known cell " << c.transpose() << " beyond every keyframe's reach";
+      }
+  EXPECT_GT(known, 2000u);
+  EXPECT_EQ(memory.frontier_count(), folded.frontier_count());
+}
+
 TEST(ExplorerHooks, EveryOutboxMessageAndTickReachTheHooksAndATickCanEndTheRun) {
   const sim::World world = sim::load_world("cave", 1);
   rt::Runtime runtime(test::cpu_options(2));

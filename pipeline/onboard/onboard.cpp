@@ -262,6 +262,15 @@ bool Onboard::merge_keyframe(Keyframe keyframe) {
     raw_traced_ = false;  // the grid's last traversal is now this keyframe's, not the frame's
   }
   map_.add(std::move(keyframe));
+  // The frontier memory learns the peer's view wherever it lies, so the planner does not send the
+  // robot to frontiers a peer has cleared: the keyframe's reach, reconstructed from the whole map
+  // (as the local grid would be there) on a grid of its own, folded in as the local grid is.
+  if (cfg_.planner.global_frontiers.mode != planner::GlobalFrontierMode::Off) {
+    const Eigen::Vector3f reach = Eigen::Vector3f::Constant(cfg_.sensor.r_max() + spec.resolution_m);
+    LocalGrid seen = LocalGrid::covering(Box{origin - reach, origin + reach}, cfg_.grid, cfg_.sensor);
+    reconstruct_region(runtime_, map_, seen, reconstruction_options(cfg_));
+    planner_.fold_into_memory(seen.view(), cfg_.bounds);
+  }
   return true;
 }
 

@@ -142,7 +142,8 @@ class Onboard {
   std::vector<OutboxMessage> take_outbox();
 
   /// Team (docs/team.md): a keyframe of a peer's map enters the GMM map (where the keyframe policy
-  /// and later reconstructions see it) and, when it can reach the local grid, the grid (by
+  /// and later reconstructions see it), the planner's frontier memory (its reach reconstructed
+  /// from the map on a grid of its own and folded in, wherever it lies) and, when it can reach the local grid, the grid (by
   /// resampling and ray tracing, as the robot's own keyframes). Its id must differ from the robot's
   /// own (0, 1, 2, ...; pipeline/team gives peers' keyframes ids from 2^40 on). Returns false, and
   /// changes nothing, for an id merged before. Throws std::invalid_argument in OG mode.

@@ -150,6 +150,10 @@ void Planner::set_goal(const std::optional<Eigen::Vector3f>& goal) {
   goal_ = goal;
 }
 
+void Planner::fold_into_memory(const GridView& grid, const Box& bounds) {
+  if (config_.global_frontiers.mode != GlobalFrontierMode::Off) memory_.update(grid, bounds);
+}
+
 PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& start) {
   if (!start.finite()) throw std::invalid_argument("Planner::plan: start state is not finite");
   if (!bounds.min.allFinite() || !bounds.max.allFinite()) throw std::invalid_argument("Planner::plan: bounds not finite");

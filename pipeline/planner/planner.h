@@ -174,6 +174,10 @@ class Planner {
   const DistanceField& obstacle_field() const { return obstacles_; }
   const std::vector<std::uint8_t>& frontiers() const { return frontiers_; }
   const FrontierMemory& frontier_memory() const { return memory_; }
+  /// Folds a grid of space observed elsewhere (a peer's keyframe reconstructed on its own) into the
+  /// frontier memory, as each round folds the local grid; nothing when the memory is off. Not
+  /// concurrently with plan().
+  void fold_into_memory(const GridView& grid, const Box& bounds);
 
  private:
   rt::Runtime& runtime_;
