@@ -22,7 +22,7 @@ namespace fs = std::filesystem;
 #ifdef GMMX_HAVE_DDS
 
 /// A DDS domain per test (and per test process, so parallel ctest runs do not meet).
-int domain_for(int test) { return 100 + static_cast<int>(getpid() % 20) * 6 + test; }
+int domain_for(int test) { return 100 + static_cast<int>(getpid() % 20) * 8 + test; }
 
 nlohmann::json read_json(const fs::path& p) {
   std::ifstream f(p);
@@ -195,6 +195,28 @@ TEST(Team, ALateRobotReceivesTheTeamsHistory) {
             early["keyframes_published"].get<std::size_t>());
   expect_base_has_everything(dir, "base", 0);
   expect_base_has_everything(dir, "base", 1);
+}
+
+TEST(Team, AGoneRobotsKeyframesAreRelayedToARobotJoiningAfterIt) {
+  const std::string dir = test::temp_dir("team_relay");
+  std::string log;
+  // Robot 1 is killed at 9 s, so its durable history leaves with it; robot 0, the lowest id still
+  // heard, republishes robot 1's keyframes 5 s later; robot 2 joins at 15 s and must hold them all.
+  ASSERT_EQ(run_team(dir, domain_for(6), "--robots=3 --starts=0,1,2 --duration=16 --kill=1:9 --late=2:15", &log), 0)
+      << log;
+  const fs::path d(dir);
+  const std::set<std::uint64_t> gone = published_ids(d / "robot_1");
+  ASSERT_GE(gone.size(), 1u);
+  const nlohmann::json relay = read_json(d / "robot_0" / "team.json");
+  EXPECT_EQ(relay["keyframes_relayed"].get<std::size_t>(), relay["keyframes_held"]["1"].get<std::size_t>());
+  EXPECT_EQ(relay["keyframes_held"]["1"].get<std::size_t>(), gone.size());
+  const nlohmann::json late = read_json(d / "robot_2" / "team.json");
+  EXPECT_EQ(late["keyframes_held"]["1"].get<std::size_t>(), gone.size()) << log;
+  // Robot 0 ends at 16 s and leaves 3 s later: robot 2, alone by then, relays robot 0's keyframes
+  // (robot 1's it never heard of as a peer: robot 0 had relayed those).
+  EXPECT_EQ(late["keyframes_relayed"].get<std::size_t>(), late["keyframes_held"]["0"].get<std::size_t>());
+  expect_base_has_everything(dir, "base", 0);
+  EXPECT_EQ(base_ids(d / "base", 1), gone);
 }
 
 TEST(Team, RobotsStartingCloseKeepTheirSeparation) {

@@ -37,6 +37,7 @@ void TeamRobotConfig::validate() const {
   positive(state_period_s, "state_period_s");
   positive(peer_timeout_s, "peer_timeout_s");
   positive(resend_period_s, "resend_period_s");
+  non_negative(relay_after_s, "relay_after_s");
   if (path_samples < 2 || path_samples > 1000) throw std::invalid_argument("TeamRobotConfig.path_samples must lie in 2 .. 1000");
   coordination.validate();
   faults.validate();
@@ -159,6 +160,31 @@ void TeamRobot::receive(onboard::Onboard* robot) {
   }
 }
 
+void TeamRobot::relay_gone_peers() {
+  if (cfg_.relay_after_s <= 0.0) return;
+  const double now = wall_s();
+  auto silent = [&](const Peer& p) { return now - p.received_wall_s >= cfg_.relay_after_s; };
+  // The lowest id among this robot and the peers still heard relays; the others leave it to it (a
+  // second relay of the same keyframes would only be a duplicate, which receivers ignore).
+  for (const auto& [id, p] : peers_)
+    if (id < cfg_.robot_id && !silent(p)) return;
+  for (auto& [id, p] : peers_) {
+    if (p.relayed || !silent(p)) continue;
+    p.relayed = true;
+    for (const auto& [key, e] : peers_store_.entries()) {
+      if (key.first != id) continue;
+      KeyframeMessage m = e.message;
+      m.resend = true;
+      if (!bus_.publish(m)) {
+        ++writes_failed_;
+        continue;
+      }
+      ++relayed_;
+      bytes_relayed_ += m.payload.size();
+    }
+  }
+}
+
 void TeamRobot::request_gaps() {
   const double now = wall_s();
   std::vector<std::uint32_t> robots = peers_store_.robots();
@@ -210,6 +236,7 @@ bool TeamRobot::tick(double t, const planner::State& state, onboard::Onboard& ro
     plan_pending_ = false;
   }
   receive(&robot);
+  relay_gone_peers();
   request_gaps();
   if (t + 1e-9 >= next_state_t_) {
     publish_state(t, state, false);
@@ -243,6 +270,7 @@ void TeamRobot::finish() {
     }
     bus_.wait(0.1);
     receive(nullptr);
+    relay_gone_peers();
     request_gaps();
     for (const auto& m : keyframe_faults_.flush()) write_keyframe(m);  // resends answered meanwhile
   }
@@ -262,6 +290,8 @@ nlohmann::json TeamRobot::summary() const {
   }
   std::uint64_t keyframe_bytes = 0;
   for (const auto& [id, m] : own_) keyframe_bytes += m.payload.size();
+  nlohmann::json held = nlohmann::json::object();  // peers' keyframes in the store, by robot
+  for (std::uint32_t r : peers_store_.robots()) held[std::to_string(r)] = peers_store_.count(r);
   return {{"robot_id", cfg_.robot_id},
           {"domain", cfg_.domain},
           {"start_epoch_s", start_epoch_s_},
@@ -276,6 +306,9 @@ nlohmann::json TeamRobot::summary() const {
           {"duplicates_received", peers_store_.duplicates()},
           {"conflicts_received", peers_store_.conflicts()},
           {"resends_answered", resends_answered_},
+          {"keyframes_relayed", relayed_},
+          {"bytes_relayed", bytes_relayed_},
+          {"keyframes_held", held},
           {"resend_requests_sent", requests_sent_},
           {"writes_failed", writes_failed_},
           {"keyframes_dropped_injected", keyframes_dropped_},

@@ -31,6 +31,11 @@ struct TeamRobotConfig {
   double state_period_s = 0.5;    ///< simulated seconds between state messages
   double peer_timeout_s = 3.0;    ///< wall seconds after which a silent peer is ignored for coordination
   double resend_period_s = 1.0;   ///< wall seconds between requests for the same gaps
+  /// Wall seconds after which a silent peer counts as gone: the robot with the lowest id still heard
+  /// then republishes the gone peer's keyframes it holds, once, so that they stay in the durable
+  /// history for robots and base stations that join later (a writer's history leaves with it).
+  /// 0: never relay.
+  double relay_after_s = 5.0;
   double linger_s = 3.0;          ///< wall seconds on the bus after the run
   int path_samples = 13;          ///< points of the chosen primitive in a state message
   onboard::CoordinationConfig coordination;
@@ -66,6 +71,7 @@ class TeamRobot {
   void request_gaps();
   void publish_state(double t, const planner::State& state, bool finished);
   void receive(onboard::Onboard* robot);
+  void relay_gone_peers();
   double wall_s() const;
 
   TeamRobotConfig cfg_;
@@ -81,6 +87,7 @@ class TeamRobot {
     RobotStateMessage state;
     double received_wall_s = 0.0;
     double min_distance_m = -1.0;
+    bool relayed = false;  ///< its keyframes were republished after it fell silent
   };
   std::map<std::uint32_t, Peer> peers_;
   std::map<std::uint32_t, double> last_request_wall_s_;
@@ -95,6 +102,8 @@ class TeamRobot {
   Eigen::Vector3d goal_ = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> path_;
   double start_epoch_s_ = 0.0;
+  std::size_t relayed_ = 0;          ///< peers' keyframes republished after they fell silent
+  std::uint64_t bytes_relayed_ = 0;
   std::size_t merged_ = 0;
   std::size_t merged_late_ = 0;  ///< received after the run (while lingering): in the store, not the map
   std::size_t received_ = 0;
