@@ -37,7 +37,11 @@ constexpr std::uint32_t kStackComponents = 16;
 /// degree-6 polynomial; within 2 ulp on [-87.3, 0], and 2^-126-ish (not 0) below -87.3, which the
 /// normalisation by the sum of at least 1 turns into a responsibility below 1e-37.
 inline float exp_nonpositive(float x) {
-  x = std::max(x, -87.3f);
+  // max(x, -87.3f) as an unsigned min of the bit patterns (for x <= 0 a larger pattern is a more
+  // negative float): the float compare with a constant made GCC split the loop into two paths
+  // (no vectorisation under -ftrapping-math); the result is the same for every x this function
+  // is given (non-positive floats, +0 and NaN-free).
+  x = std::bit_cast<float>(std::min(std::bit_cast<std::uint32_t>(x), std::bit_cast<std::uint32_t>(-87.3f)));
   // n = round(x / ln 2) by the 1.5 * 2^23 trick (std::floor does not vectorise under
   // -ftrapping-math); |x / ln 2| <= 126, so the rounding is exact.
   const float fx = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;

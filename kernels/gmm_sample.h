@@ -41,9 +41,13 @@ GMMX_FN float gmmx_sample_log(float u) {
   const gmmx_u32 bits = GMMX_SAMPLE_AS_U32(u);
   float e = (float)((int)(bits >> 23) - 126);
   float m = GMMX_SAMPLE_AS_F32((bits & 0x007fffffu) | 0x3f000000u); /* [0.5, 1) */
+  /* m < sqrt(1/2): e - 1 and f = 2 m - 1, else f = m - 1; written as arithmetic on low in {0, 1}
+   * (exact: e is an integer, m + m * low is 2 m or m) so C++ compilers vectorise it without
+   * -fno-trapping-math (a conditional float subtraction is not speculated under trapping math). */
   const int low = m < 0.70710678118654752440f;
-  e = low ? e - 1.0f : e;
-  const float f = low ? (m + m) - 1.0f : m - 1.0f;
+  const float lowf = (float)low;
+  e = e - lowf;
+  const float f = (m + m * lowf) - 1.0f;
   const float z = f * f;
   float y = 7.0376836292e-2f;
   y = y * f - 1.1514610310e-1f;
