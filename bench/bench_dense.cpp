@@ -1,12 +1,14 @@
 // Dense sensors (docs/recorded.md, "Dense scans"): one 128-beam scan (an OS1-128-like LiDAR, 128
 // beams over +-22.5 deg x 1024 azimuths = 131,072 beams) from the cave's first start, mapped the way
-// `gmmx map` maps it: the split (Sec. IV-A), the fit (windows + EM + merge), the onboard module's
-// whole insert of a keyframe scan, and OctoMap's insertPointCloud of the same returns at the same
-// resolution and range, in the same run. Also the paper's VLP-16 scan for scale.
+// `gmmx map` maps it: the split (Sec. IV-A), the fit (windows + EM + merge; and on every point of
+// the windows as its baseline), split and fit together, the onboard module's whole insert of a
+// keyframe scan and its insert of a scan that is no keyframe, and OctoMap's insertPointCloud of the same returns at the same resolution and
+// range, in the same run. Also the paper's VLP-16 scan for scale.
 #include <benchmark/benchmark.h>
 
 #include <octomap/octomap.h>
 
+#include <algorithm>
 #include <memory>
 #include <string>
 
@@ -81,19 +83,49 @@ void BM_Split(benchmark::State& state, int beams, double r_max) {
   label(state, s, r_max, &runtime);
 }
 
-/// Windows, EM and merge of a split scan (what fit_scan adds to the split).
-void BM_Fit(benchmark::State& state, int beams, double r_max) {
+/// Windows, EM and merge of a split scan (what fit_scan adds to the split), with the default
+/// max_window_points (dense windows fitted on an evenly spread subset) or, as the baseline, on every
+/// point (max_window_points 0). Counters: the stages' mean wall times (ms) and EM iterations.
+void fit_case(benchmark::State& state, int beams, double r_max, std::size_t max_window_points) {
   const Scan& s = scan(beams);
   rt::Runtime runtime(cpu(0));
-  const mapping::MappingConfig cfg;
+  mapping::MappingConfig cfg;
+  cfg.em.max_window_points = max_window_points;
   const auto split = runtime.threads().run([&] { return mapping::split_scan(s.frame, sensor(r_max), cfg); });
+  double windows_s = 0.0, em_s = 0.0, merge_s = 0.0;
+  int max_iterations = 0;
   for (auto _ : state) {
     auto fit = mapping::fit_split(runtime, split, s.frame.T_W_S, cfg);
+    windows_s += fit.times.windows_s;
+    em_s += fit.times.em_s;
+    merge_s += fit.times.merge_s;
+    max_iterations = fit.max_iterations();
     benchmark::DoNotOptimize(fit);
   }
   label(state, s, r_max, &runtime);
+  const auto n = static_cast<double>(std::max<benchmark::IterationCount>(1, state.iterations()));
+  state.counters["windows_ms"] = 1e3 * windows_s / n;
+  state.counters["em_ms"] = 1e3 * em_s / n;
+  state.counters["merge_ms"] = 1e3 * merge_s / n;
+  state.counters["max_iterations"] = max_iterations;
   state.counters["occupied"] = static_cast<double>(split.occupied.cols());
   state.counters["free"] = static_cast<double>(split.free.cols());
+}
+
+void BM_Fit(benchmark::State& state, int beams, double r_max) {
+  fit_case(state, beams, r_max, mapping::EmConfig{}.max_window_points);
+}
+
+/// Baseline of BM_Fit: EM on every point of every window.
+void BM_FitAllPoints(benchmark::State& state, int beams, double r_max) { fit_case(state, beams, r_max, 0); }
+
+/// Split and fit of the scan with the default settings: the acceptance's "scan fits in 5 ms".
+void BM_SplitAndFit(benchmark::State& state, int beams, double r_max) {
+  const Scan& s = scan(beams);
+  rt::Runtime runtime(cpu(0));
+  const mapping::MappingConfig cfg;
+  for (auto _ : state) benchmark::DoNotOptimize(mapping::fit_scan(runtime, s.frame, sensor(r_max), cfg));
+  label(state, s, r_max, &runtime);
 }
 
 /// The onboard module's whole insert of the scan as a new keyframe (split, fit, local-grid
@@ -113,6 +145,26 @@ void BM_OnboardKeyframe(benchmark::State& state, int beams, double r_max) {
     state.PauseTiming();
     robot.reset();
     state.ResumeTiming();
+  }
+  label(state, s, r_max, &runtime);
+}
+
+/// The onboard module's insert of the scan when it is no keyframe (its origin lies in a keyframe's
+/// box): the raw rays into the local grid, what most scans of a drive cost. The module has mapped
+/// the scan once as a keyframe (untimed); each iteration inserts it again at the same pose.
+void BM_OnboardScan(benchmark::State& state, int beams, double r_max) {
+  const Scan& s = scan(beams);
+  rt::Runtime runtime(cpu(0));
+  onboard::OnboardConfig cfg;
+  cfg.sensor = sensor(r_max);
+  const auto lim = static_cast<float>(io::input_limits().max_coordinate_m);
+  cfg.bounds = Box{Eigen::Vector3f::Constant(-lim), Eigen::Vector3f::Constant(lim)};
+  onboard::Onboard robot(runtime, cfg, s.frame.T_W_S.translation());
+  robot.insert(s.frame);
+  for (auto _ : state) {
+    const auto report = robot.insert(s.frame);
+    if (report.keyframe) state.SkipWithError("the repeated scan became a keyframe");
+    benchmark::DoNotOptimize(report);
   }
   label(state, s, r_max, &runtime);
 }
@@ -142,9 +194,16 @@ void BM_OctomapInsert(benchmark::State& state, int beams, double r_max) {
 #define GMMX_DENSE_CASES(beams, rmax)                                                                        \
   BENCHMARK_CAPTURE(BM_Split, b##beams##_r##rmax, beams, rmax)->Unit(benchmark::kMillisecond)->UseRealTime(); \
   BENCHMARK_CAPTURE(BM_Fit, b##beams##_r##rmax, beams, rmax)->Unit(benchmark::kMillisecond)->UseRealTime();   \
+  BENCHMARK_CAPTURE(BM_FitAllPoints, b##beams##_r##rmax, beams, rmax)                                         \
+      ->Unit(benchmark::kMillisecond)                                                                          \
+      ->UseRealTime();                                                                                         \
+  BENCHMARK_CAPTURE(BM_SplitAndFit, b##beams##_r##rmax, beams, rmax)                                          \
+      ->Unit(benchmark::kMillisecond)                                                                          \
+      ->UseRealTime();                                                                                         \
   BENCHMARK_CAPTURE(BM_OnboardKeyframe, b##beams##_r##rmax, beams, rmax)                                      \
       ->Unit(benchmark::kMillisecond)                                                                          \
       ->UseRealTime();                                                                                         \
+  BENCHMARK_CAPTURE(BM_OnboardScan, b##beams##_r##rmax, beams, rmax)->Unit(benchmark::kMillisecond)->UseRealTime(); \
   BENCHMARK_CAPTURE(BM_OctomapInsert, b##beams##_r##rmax, beams, rmax)->Unit(benchmark::kMillisecond)->UseRealTime()
 
 GMMX_DENSE_CASES(128, 5);

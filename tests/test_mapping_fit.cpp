@@ -21,6 +21,7 @@
 #include "pipeline/mapping/scan_split.h"
 #include "pipeline/mapping/synthetic_scan.h"
 #include "reference/em_reference.h"
+#include "runtime/kmeans.h"
 #include "support/test_support.h"
 
 namespace gmmx {
@@ -246,6 +247,55 @@ TEST(FitScanCpu, KeyframeIsBitIdenticalWhateverTheThreadCount) {
   }
 }
 
+// Dense windows (more than em.max_window_points points) are fitted on an evenly spread subset: the
+// merged mixtures must explain every point of the scan as well as the fit on all points does, keep
+// the full supports, and leave VLP-16 scans (at most 2880 points per window) exactly as before.
+TEST(FitScanCpu, DenseWindowsFittedOnASubsetExplainTheWholeScan) {
+  mapping::SyntheticScanConfig dense;
+  dense.beams = 128;
+  dense.min_elevation_deg = -22.5;
+  dense.max_elevation_deg = 22.5;
+  dense.azimuth_samples = 1024;
+  const Frame frame = mapping::synthetic_scan(dense);  // 131,072 beams
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  o.threads = 2;
+  rt::Runtime runtime(o);
+  mapping::MappingConfig subset, all;
+  all.em.max_window_points = 0;
+  ASSERT_EQ(subset.em.max_window_points, 2880u);
+  const auto a = mapping::fit_scan(runtime, frame, SensorModel{}, subset);
+  const auto b = mapping::fit_scan(runtime, frame, SensorModel{}, all);
+  const auto split = mapping::split_scan(frame, SensorModel{}, subset);
+  ASSERT_GT(split.occupied.cols(), 10 * 2880);  // every occupied window is subsampled
+  EXPECT_EQ(a.occupied.support, static_cast<std::uint64_t>(split.occupied.cols()));
+  EXPECT_EQ(a.free.support, static_cast<std::uint64_t>(split.free.cols()));
+  for (const auto& w : a.occupied_windows) EXPECT_GT(w.points, 2880u);
+  // Mean log-likelihood of every occupied (free) point under each fit.
+  auto mean_ll = [](const Gmm& g, const Points& p) {
+    double s = 0.0;
+    for (Eigen::Index i = 0; i < p.cols(); ++i) s += mapping::log_density(g, p.col(i).cast<double>());
+    return s / static_cast<double>(p.cols());
+  };
+  const double occ_subset = mean_ll(a.occupied, split.occupied), occ_all = mean_ll(b.occupied, split.occupied);
+  const double free_subset = mean_ll(a.free, split.free), free_all = mean_ll(b.free, split.free);
+  std::printf("dense scan, mean log-likelihood of all points: occupied %.4f (subset) vs %.4f (all), free %.4f vs %.4f\n",
+              occ_subset, occ_all, free_subset, free_all);
+  EXPECT_GT(occ_subset, occ_all - 0.05);
+  EXPECT_GT(free_subset, free_all - 0.05);
+
+  // The paper's VLP-16 scan: no window exceeds 2880 points, so the limit changes nothing.
+  const Frame vlp16 = mapping::synthetic_scan();
+  const auto c = mapping::fit_scan(runtime, vlp16, SensorModel{}, subset);
+  const auto d = mapping::fit_scan(runtime, vlp16, SensorModel{}, all);
+  ASSERT_EQ(c.occupied.size(), d.occupied.size());
+  ASSERT_EQ(c.free.size(), d.free.size());
+  EXPECT_EQ(std::memcmp(c.occupied.components.data(), d.occupied.components.data(),
+                        c.occupied.size() * sizeof(GaussianComponent)),
+            0);
+  EXPECT_EQ(std::memcmp(c.free.components.data(), d.free.components.data(), c.free.size() * sizeof(GaussianComponent)), 0);
+}
+
 TEST(Merge, WeightsFollowEquationSixExactlyAndSumToOne) {
   Gmm a, b;
   a.support = 1234;
@@ -466,6 +516,24 @@ TEST(Kmeans, SeparatedClustersGiveTheirSampleStatistics) {
     EXPECT_NEAR(g.weights[cc], count[kk] / n, 1e-12) << "cluster " << k;
   }
   for (int k = 0; k < K; ++k) EXPECT_EQ(matched[static_cast<std::size_t>(k)], 1) << "cluster " << k;
+}
+
+// The runtime's k-means entry point refuses what its CPU body cannot do: more centres than points,
+// no centre, fewer uniforms than centres.
+TEST(Kmeans, RuntimeEntryPointRefusesBadSizes) {
+  const std::vector<float> xyz = {0.0f, 0.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f, 2.0f, 0.0f};
+  const std::vector<double> u = {0.1, 0.5, 0.9, 0.3};
+  EXPECT_THROW(rt::kmeans(xyz.data(), 3, 4, u, 5, 1e-15), std::invalid_argument);
+  EXPECT_THROW(rt::kmeans(xyz.data(), 3, 0, u, 5, 1e-15), std::invalid_argument);
+  EXPECT_THROW(rt::kmeans(xyz.data(), 3, 3, std::span(u).first(2), 5, 1e-15), std::invalid_argument);
+  // Three points, three centres: each its own cluster, nk = 1 + epsilon, zero scatter.
+  const rt::KMeansMoments m = rt::kmeans(xyz.data(), 3, 3, u, 5, 1e-15);
+  ASSERT_EQ(m.nk.size(), 3u);
+  EXPECT_FALSE(m.any_empty);
+  for (std::size_t k = 0; k < 3; ++k) {
+    EXPECT_DOUBLE_EQ(m.nk[k], 1.0 + 1e-15);
+    EXPECT_EQ(m.scatter[k], Eigen::Matrix3d::Zero());
+  }
 }
 
 TEST(Velodyne, HeldOutLikelihoodIsCloseToScikitLearn) {

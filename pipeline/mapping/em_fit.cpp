@@ -15,6 +15,7 @@
 
 #include "pipeline/random.h"
 #include "runtime/em_step.h"
+#include "runtime/kmeans.h"
 
 namespace gmmx::mapping {
 namespace {
@@ -36,10 +37,6 @@ double philox_uniform(std::uint64_t seed, std::uint64_t stream, std::uint64_t dr
 double round_to_float(double x) {
   volatile float f = static_cast<float>(x);
   return static_cast<double>(f);
-}
-
-std::size_t uniform_index(double u, std::size_t n) {
-  return std::min(n - 1, static_cast<std::size_t>(u * static_cast<double>(n)));
 }
 
 }  // namespace
@@ -69,300 +66,42 @@ bool make_spd(Eigen::Matrix3d& c, double floor) {
   return true;
 }
 
-namespace {
-
-/// k-means++ seeding and Lloyd iterations of one window (initialise_kmeanspp), in named steps over
-/// SoA float copies of the points (the distance loops auto-vectorise over points; the caller passes
-/// window-local coordinates, so float keeps the precision of the data).
-class KMeans {
- public:
-  KMeans(const Points& points, std::size_t components)
-      : n_(static_cast<std::size_t>(points.cols())), K_(components), px_(n_), py_(n_), pz_(n_), label_(n_, 0),
-        prev_(n_, 0), best_(n_), member_(n_), first_(K_ + 1), cursor_(4 * K_), sums_(K_), by_size_(K_) {
-    for (std::size_t i = 0; i < n_; ++i) {
-      px_[i] = points(0, static_cast<Eigen::Index>(i));
-      py_[i] = points(1, static_cast<Eigen::Index>(i));
-      pz_[i] = points(2, static_cast<Eigen::Index>(i));
-    }
-  }
-
-  /// k-means++ seeding: the first centre uniform, then each next with probability proportional to
-  /// D^2 (draws from Philox: key = seed, counter = (stream, draw)).
-  void seed(std::uint64_t seed, std::uint64_t stream) {
-    std::uint64_t draw = 0;
-    centres_.reserve(K_);
-    add_centre(uniform_index(philox_uniform(seed, stream, draw++), n_));
-    d2_.assign(n_, std::numeric_limits<float>::max());
-    update_d2();
-    // D^2 sampling on sums in double over blocks of kSeedBlock consecutive points (each block
-    // summed in 8 lanes, then the lanes in a fixed tree, so independent blocks pipeline).
-    const std::size_t blocks = (n_ + kSeedBlock - 1) / kSeedBlock;
-    d2_.resize(blocks * kSeedBlock, 0.0f);  // zero padding: adds nothing to the last block
-    std::vector<double> block_prefix(blocks);
-    while (centres_.size() < K_) {
-      const double total = block_sums(block_prefix);
-      add_centre(pick_d2(block_prefix, total, philox_uniform(seed, stream, draw++)));
-      update_d2();
-    }
-  }
-
-  /// Up to `iterations` Lloyd iterations on the hard assignment (ties go to the lower index). The
-  /// clusters' sums and counts are computed once from the first assignment; after that only the
-  /// points whose label changed move their coordinates from one cluster's double sum to the
-  /// other's (the centres are floats: the rounding of these updates does not reach them in
-  /// practice; parameters() sums afresh).
-  void lloyd(int iterations) {
-    std::vector<std::size_t> count(K_);
-    assign();
-    prev_ = label_;
-    if (iterations > 0) {
-      group();
-      cluster_sums();
-      for (std::size_t k = 0; k < K_; ++k) count[k] = first_[k + 1] - first_[k];
-    }
-    for (int it = 0; it < iterations; ++it) {
-      for (std::size_t k = 0; k < K_; ++k)
-        if (count[k] > 0) centres_[k] = (sums_[k] / static_cast<double>(count[k])).cast<float>();
-      if (!assign()) break;
-      for (std::size_t i = 0; i < n_; ++i) {
-        const std::uint32_t from = prev_[i], to = label_[i];
-        if (from == to) continue;
-        const Eigen::Vector3d p(static_cast<double>(px_[i]), static_cast<double>(py_[i]), static_cast<double>(pz_[i]));
-        sums_[from] -= p;
-        sums_[to] += p;
-        --count[from];
-        ++count[to];
-        prev_[i] = to;
-      }
-    }
-  }
-
-  /// Weights, means and covariances from the hard responsibilities, as scikit-learn's
-  /// _estimate_gaussian_parameters (nk + 10 eps, reg_covar on the diagonal); an empty cluster keeps
-  /// its centre as mean and gets the window's covariance.
-  WindowGmm parameters(double reg_covar) {
-    const double floor = std::max(reg_covar, 1e-12);
-    group();
-    cluster_sums();
-    WindowGmm g;
-    g.weights.assign(K_, 0.0);
-    g.means.assign(K_, Eigen::Vector3d::Zero());
-    g.covariances.assign(K_, Eigen::Matrix3d::Zero());
-    std::vector<double> nk(K_, kNkEpsilon);
-    for (std::size_t k = 0; k < K_; ++k) {
-      for (std::size_t j = first_[k]; j < first_[k + 1]; ++j) nk[k] += 1.0;
-      g.means[k] = nk[k] >= 1.0 ? (sums_[k] / nk[k]).eval() : centres_[k].cast<double>();
-      const Eigen::Vector3d& mu = g.means[k];
-      double cxx = 0.0, cxy = 0.0, cxz = 0.0, cyy = 0.0, cyz = 0.0, czz = 0.0;
-      for (std::size_t j = first_[k]; j < first_[k + 1]; ++j) {
-        const std::uint32_t i = member_[j];
-        const double dx = static_cast<double>(px_[i]) - mu.x();
-        const double dy = static_cast<double>(py_[i]) - mu.y();
-        const double dz = static_cast<double>(pz_[i]) - mu.z();
-        cxx += dx * dx;
-        cxy += dx * dy;
-        cxz += dx * dz;
-        cyy += dy * dy;
-        cyz += dy * dz;
-        czz += dz * dz;
-      }
-      g.covariances[k] << cxx, cxy, cxz, cxy, cyy, cyz, cxz, cyz, czz;
-    }
-    // The window's covariance, for clusters left empty (only computed when one is).
-    Eigen::Matrix3d window_cov = Eigen::Matrix3d::Zero();
-    if (std::any_of(nk.begin(), nk.end(), [](double v) { return v < 1.0; })) window_cov = window_covariance(reg_covar, floor);
-    double nk_sum = 0.0;
-    for (double v : nk) nk_sum += v;
-    for (std::size_t k = 0; k < K_; ++k) {
-      if (nk[k] >= 1.0) {
-        g.covariances[k] /= nk[k];
-        g.covariances[k].diagonal().array() += reg_covar;
-      } else {
-        g.covariances[k] = window_cov;
-      }
-      make_spd(g.covariances[k], floor);
-      g.weights[k] = nk[k] / nk_sum;
-    }
-    return g;
-  }
-
- private:
-  static constexpr std::size_t kLanes = 8;
-  static constexpr std::size_t kSeedBlock = 8 * kLanes;
-
-  void add_centre(std::size_t i) { centres_.emplace_back(px_[i], py_[i], pz_[i]); }
-
-  /// D^2 of every point to its nearest centre, after a centre was added.
-  void update_d2() {
-    const float cx = centres_.back().x(), cy = centres_.back().y(), cz = centres_.back().z();
-    float* d = d2_.data();
-    for (std::size_t i = 0; i < n_; ++i) {
-      const float dx = px_[i] - cx, dy = py_[i] - cy, dz = pz_[i] - cz;
-      d[i] = std::min(d[i], dx * dx + dy * dy + dz * dz);
-    }
-  }
-
-  /// Running sums of D^2 at the end of each block; returns the total.
-  double block_sums(std::vector<double>& block_prefix) const {
-    double total = 0.0;
-    for (std::size_t b = 0; b < block_prefix.size(); ++b) {
-      const float* d = d2_.data() + b * kSeedBlock;
-      double lane[kLanes] = {};
-      for (std::size_t r = 0; r < kSeedBlock; r += kLanes)
-        for (std::size_t l = 0; l < kLanes; ++l) lane[l] += static_cast<double>(d[r + l]);
-      total += ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5]) + (lane[6] + lane[7]));
-      block_prefix[b] = total;
-    }
-    return total;
-  }
-
-  /// The D^2-weighted pick for the uniform u: in the first block whose running sum exceeds
-  /// u * total, the point where the running sum (from the blocks before) rises above it; if
-  /// rounding leaves it short, the block's last point with D^2 > 0.
-  std::size_t pick_d2(const std::vector<double>& block_prefix, double total, double u) const {
-    if (!(total > 0.0)) return uniform_index(u, n_);  // all remaining points coincide with a centre
-    const double target = u * total;
-    auto it = std::upper_bound(block_prefix.begin(), block_prefix.end(), target);
-    // u * total rounded up to total: the last block that adds mass.
-    if (it == block_prefix.end()) it = std::lower_bound(block_prefix.begin(), block_prefix.end(), total);
-    const auto b = static_cast<std::size_t>(it - block_prefix.begin());
-    const std::size_t end = std::min(n_, (b + 1) * kSeedBlock);
-    double running = b > 0 ? block_prefix[b - 1] : 0.0;
-    std::size_t last_positive = n_;
-    for (std::size_t i = b * kSeedBlock; i < end; ++i) {
-      if (!(d2_[i] > 0.0f)) continue;
-      last_positive = i;
-      running += static_cast<double>(d2_[i]);
-      if (running > target) break;
-    }
-    return last_positive < n_ ? last_positive : n_ - 1;
-  }
-
-  /// Labels every point with its nearest centre; true if any label changed from prev_.
-  bool assign() {
-    std::fill(best_.begin(), best_.end(), std::numeric_limits<float>::max());
-    float* b = best_.data();
-    std::uint32_t* l = label_.data();
-    for (std::size_t k = 0; k < K_; ++k) {
-      const float cx = centres_[k].x(), cy = centres_[k].y(), cz = centres_[k].z();
-      const auto kk = static_cast<std::uint32_t>(k);
-      for (std::size_t i = 0; i < n_; ++i) {
-        const float dx = px_[i] - cx, dy = py_[i] - cy, dz = pz_[i] - cz;
-        const float d = dx * dx + dy * dy + dz * dz;
-        const bool closer = d < b[i];
-        b[i] = closer ? d : b[i];
-        l[i] = closer ? kk : l[i];
-      }
-    }
-    return label_ != prev_;
-  }
-
-  /// The points of each cluster in point order (a stable counting sort by label), so the
-  /// per-cluster sums run in registers in point order. Four consecutive quarters of the points are
-  /// counted and scattered in lockstep, each with its own counters (consecutive points often share
-  /// a label); quarter q's members of a cluster go after those of quarters < q.
-  void group() {
-    const std::size_t L = n_ / 4;  // quarter q: points [q L, (q + 1) L), the last also [4 L, n)
-    std::size_t* h[4];
-    for (std::size_t q = 0; q < 4; ++q) h[q] = cursor_.data() + q * K_;
-    std::fill(cursor_.begin(), cursor_.end(), 0);
-    for (std::size_t j = 0; j < L; ++j)
-      for (std::size_t q = 0; q < 4; ++q) ++h[q][label_[q * L + j]];
-    for (std::size_t i = 4 * L; i < n_; ++i) ++h[3][label_[i]];
-    // Counts -> each quarter's first slot per cluster.
-    first_[0] = 0;
-    for (std::size_t k = 0; k < K_; ++k) {
-      std::size_t next = first_[k];
-      for (std::size_t q = 0; q < 4; ++q) {
-        const std::size_t c = h[q][k];
-        h[q][k] = next;
-        next += c;
-      }
-      first_[k + 1] = next;
-    }
-    std::uint32_t* m = member_.data();
-    for (std::size_t j = 0; j < L; ++j)
-      for (std::size_t q = 0; q < 4; ++q) {
-        const std::size_t i = q * L + j;
-        m[h[q][label_[i]]++] = static_cast<std::uint32_t>(i);
-      }
-    for (std::size_t i = 4 * L; i < n_; ++i) m[h[3][label_[i]]++] = static_cast<std::uint32_t>(i);
-  }
-
-  /// sums_[k] = the sum of cluster k's points, added in point order (one pass per cluster). Four
-  /// clusters of similar size run in lockstep: twelve independent chains of additions overlap.
-  void cluster_sums() {
-    for (std::size_t k = 0; k < K_; ++k) by_size_[k] = static_cast<std::uint32_t>(k);
-    std::sort(by_size_.begin(), by_size_.end(), [&](std::uint32_t a, std::uint32_t b) {
-      const std::size_t ca = first_[a + 1] - first_[a], cb = first_[b + 1] - first_[b];
-      return ca != cb ? ca < cb : a < b;
-    });
-    auto tail = [&](std::size_t k, std::size_t from, double sx, double sy, double sz) {
-      for (std::size_t j = first_[k] + from; j < first_[k + 1]; ++j) {
-        const std::uint32_t i = member_[j];
-        sx += static_cast<double>(px_[i]);
-        sy += static_cast<double>(py_[i]);
-        sz += static_cast<double>(pz_[i]);
-      }
-      sums_[k] = Eigen::Vector3d(sx, sy, sz);
-    };
-    std::size_t q = 0;
-    for (; q + 4 <= K_; q += 4) {
-      const std::uint32_t* m[4];
-      for (std::size_t c = 0; c < 4; ++c) m[c] = member_.data() + first_[by_size_[q + c]];
-      const std::size_t common = first_[by_size_[q] + 1] - first_[by_size_[q]];  // the smallest of the four
-      double acc[4][3] = {};
-      for (std::size_t j = 0; j < common; ++j)
-        for (std::size_t c = 0; c < 4; ++c) {
-          const std::uint32_t i = m[c][j];
-          acc[c][0] += static_cast<double>(px_[i]);
-          acc[c][1] += static_cast<double>(py_[i]);
-          acc[c][2] += static_cast<double>(pz_[i]);
-        }
-      for (std::size_t c = 0; c < 4; ++c) tail(by_size_[q + c], common, acc[c][0], acc[c][1], acc[c][2]);
-    }
-    for (; q < K_; ++q) tail(by_size_[q], 0, 0.0, 0.0, 0.0);
-  }
-
-  /// The covariance of all the window's points, regularised and made SPD.
-  Eigen::Matrix3d window_covariance(double reg_covar, double floor) const {
-    Eigen::Vector3d window_mean = Eigen::Vector3d::Zero();
-    for (std::size_t i = 0; i < n_; ++i) window_mean += Eigen::Vector3d(px_[i], py_[i], pz_[i]);
-    window_mean /= static_cast<double>(n_);
-    Eigen::Matrix3d window_cov = Eigen::Matrix3d::Zero();
-    for (std::size_t i = 0; i < n_; ++i) {
-      const Eigen::Vector3d d = Eigen::Vector3d(px_[i], py_[i], pz_[i]) - window_mean;
-      window_cov += d * d.transpose();
-    }
-    window_cov /= static_cast<double>(n_);
-    window_cov.diagonal().array() += reg_covar;
-    make_spd(window_cov, floor);
-    return window_cov;
-  }
-
-  std::size_t n_, K_;
-  std::vector<float> px_, py_, pz_, d2_;
-  std::vector<Eigen::Vector3f> centres_;
-  std::vector<std::uint32_t> label_, prev_;
-  std::vector<float> best_;
-  std::vector<std::uint32_t> member_;
-  std::vector<std::size_t> first_, cursor_;
-  std::vector<Eigen::Vector3d> sums_;
-  std::vector<std::uint32_t> by_size_;
-};
-
-}  // namespace
-
 WindowGmm initialise_kmeanspp(const Points& points, int components, const EmConfig& config, std::uint64_t stream) {
   const std::size_t n = static_cast<std::size_t>(points.cols());
   if (n == 0) throw std::invalid_argument("initialise_kmeanspp: no points");
   if (components < 1 || static_cast<std::size_t>(components) > n)
     throw std::invalid_argument("initialise_kmeanspp: " + std::to_string(components) + " components for " +
                                 std::to_string(n) + " points");
-  KMeans kmeans(points, static_cast<std::size_t>(components));
-  kmeans.seed(config.seed, stream);
-  kmeans.lloyd(config.kmeans_iter);
-  return kmeans.parameters(config.reg_covar);
+  // One Philox draw per centre (counter = (stream, draw)), then the runtime's k-means steps.
+  std::vector<double> uniforms(static_cast<std::size_t>(components));
+  for (std::size_t d = 0; d < uniforms.size(); ++d) uniforms[d] = philox_uniform(config.seed, stream, d);
+  const rt::KMeansMoments m =
+      rt::kmeans(points.data(), n, uniforms.size(), uniforms, config.kmeans_iter, kNkEpsilon);
+  // Weights, means and covariances as scikit-learn's _estimate_gaussian_parameters (reg_covar on
+  // the diagonal); an empty cluster gets the window's covariance.
+  const double floor = std::max(config.reg_covar, 1e-12);
+  Eigen::Matrix3d window_cov = m.window_covariance;
+  if (m.any_empty) {
+    window_cov.diagonal().array() += config.reg_covar;
+    make_spd(window_cov, floor);
+  }
+  double nk_sum = 0.0;
+  for (double v : m.nk) nk_sum += v;
+  WindowGmm g;
+  g.means = m.means;
+  g.covariances.resize(uniforms.size());
+  g.weights.resize(uniforms.size());
+  for (std::size_t k = 0; k < uniforms.size(); ++k) {
+    if (m.nk[k] >= 1.0) {
+      g.covariances[k] = m.scatter[k] / m.nk[k];
+      g.covariances[k].diagonal().array() += config.reg_covar;
+    } else {
+      g.covariances[k] = window_cov;
+    }
+    make_spd(g.covariances[k], floor);
+    g.weights[k] = m.nk[k] / nk_sum;
+  }
+  return g;
 }
 
 namespace {
@@ -456,22 +195,36 @@ void validate_fit(const WindowedPoints& windows, const EmConfig& config, const s
 }
 
 /// The kernel batch of a fit: SoA points, one window per input window with its component range,
-/// centred on the float mean of its points; centre[w] is that centre in double.
+/// centred on the float mean of its points; centre[w] is that centre in double. A window holds its
+/// EM points (fitted_points: all of them, or an evenly spread subset of a dense window); support[w]
+/// is the window's full point count.
 struct PackedWindows {
   rt::EmBatch batch;
   std::vector<Eigen::Vector3d> centre;
+  std::vector<std::size_t> support;
   std::uint32_t components = 0;  ///< over all windows
 };
 
-/// Window layout: point ranges and component ranges (min(components, n) or the init's size).
-void lay_out(const WindowedPoints& windows, int components, const std::vector<WindowGmm>* init, PackedWindows& p) {
+/// Points EM fits of a window of n points: all, or max_window_points of them (0: no limit).
+std::size_t fitted_points(std::size_t n, std::size_t max_window_points) {
+  return max_window_points > 0 ? std::min(n, max_window_points) : n;
+}
+
+/// Window layout: point ranges (the fitted points, back to back) and component ranges
+/// (min(components, fitted points) or the init's size).
+void lay_out(const WindowedPoints& windows, int components, const std::vector<WindowGmm>* init,
+             std::size_t max_window_points, PackedWindows& p) {
   const std::size_t W = windows.windows();
   p.batch.windows.resize(W);
+  p.support.resize(W);
+  std::size_t offset = 0;
   for (std::size_t w = 0; w < W; ++w) {
-    const std::size_t a = windows.offsets[w], n = windows.offsets[w + 1] - a;
+    p.support[w] = windows.offsets[w + 1] - windows.offsets[w];
+    const std::size_t n = fitted_points(p.support[w], max_window_points);
     auto& bw = p.batch.windows[w];
-    bw.point_offset = static_cast<std::uint32_t>(a);
+    bw.point_offset = static_cast<std::uint32_t>(offset);
     bw.point_count = static_cast<std::uint32_t>(n);
+    offset += n;
     const int K = init ? static_cast<int>((*init)[w].size()) : components_for(n, components);
     if (n > 0 && K < 1) throw std::invalid_argument("fit_windows: init of window " + std::to_string(w) + " is empty");
     bw.component_count = n > 0 ? static_cast<std::uint32_t>(K) : 0;
@@ -481,10 +234,13 @@ void lay_out(const WindowedPoints& windows, int components, const std::vector<Wi
 }
 
 /// Window w's SoA copy, finiteness and centre, fixed by the window's points alone (so the same for
-/// any thread count). False if a coordinate is not finite.
+/// any thread count). A window of n points fitted on m < n copies its points floor(i n / m),
+/// i = 0..m-1: evenly spread over the window's azimuth-ordered points (so over its beams and
+/// azimuths). False if a coordinate of a copied point is not finite.
 bool load_window(const WindowedPoints& windows, std::size_t w, PackedWindows& p) {
   auto& bw = p.batch.windows[w];
-  const float* src = windows.points.data() + 3 * std::size_t{bw.point_offset};
+  const float* src = windows.points.data() + 3 * windows.offsets[w];
+  const std::size_t support = p.support[w];
   // The SoA copy with a finiteness flag (no early exit: branch-free), then each coordinate's sum in
   // four interleaved double accumulators (independent chains of additions), (a0 + a1) + (a2 + a3).
   float* bx = p.batch.x.data() + bw.point_offset;
@@ -492,12 +248,16 @@ bool load_window(const WindowedPoints& windows, std::size_t w, PackedWindows& p)
   float* bz = p.batch.z.data() + bw.point_offset;
   bool ok = true;
   for (std::uint32_t i = 0; i < bw.point_count; ++i) {
-    const float x = src[3 * i], y = src[3 * i + 1], z = src[3 * i + 2];
+    const std::size_t j =
+        bw.point_count == support ? i : static_cast<std::size_t>(std::uint64_t{i} * support / bw.point_count);
+    const float x = src[3 * j], y = src[3 * j + 1], z = src[3 * j + 2];
     ok &= std::isfinite(x) & std::isfinite(y) & std::isfinite(z);
     bx[i] = x;
     by[i] = y;
     bz[i] = z;
   }
+  if (bw.point_count != support)  // the points left out must be finite too (fit_windows' contract)
+    for (std::size_t j = 0; j < 3 * support; ++j) ok &= std::isfinite(src[j]);
   double ax[4] = {}, ay[4] = {}, az[4] = {};
   std::uint32_t i = 0;
   for (; i + 4 <= bw.point_count; i += 4)
@@ -524,15 +284,16 @@ bool load_window(const WindowedPoints& windows, std::size_t w, PackedWindows& p)
   return true;
 }
 
-PackedWindows pack(rt::Runtime& runtime, const WindowedPoints& windows, int components,
+PackedWindows pack(rt::Runtime& runtime, const WindowedPoints& windows, int components, const EmConfig& config,
                    const std::vector<WindowGmm>* init) {
   PackedWindows p;
-  const std::size_t W = windows.windows(), N = static_cast<std::size_t>(windows.points.cols());
+  const std::size_t W = windows.windows();
+  p.centre.assign(W, Eigen::Vector3d::Zero());
+  lay_out(windows, components, init, config.max_window_points, p);
+  const std::size_t N = W > 0 ? std::size_t{p.batch.windows.back().point_offset} + p.batch.windows.back().point_count : 0;
   p.batch.x.resize(N);
   p.batch.y.resize(N);
   p.batch.z.resize(N);
-  p.centre.assign(W, Eigen::Vector3d::Zero());
-  lay_out(windows, components, init, p);
   std::vector<std::uint8_t> finite(W, 1);
   runtime.threads().run([&] { tbb::parallel_for(std::size_t{0}, W, [&](std::size_t w) { finite[w] = load_window(windows, w, p); }); });
   if (std::find(finite.begin(), finite.end(), 0) != finite.end())
@@ -544,14 +305,14 @@ PackedWindows pack(rt::Runtime& runtime, const WindowedPoints& windows, int comp
 /// the convergence test. Parameters are window-local (relative to the centre).
 class WindowEm {
  public:
-  WindowEm(const WindowedPoints& windows, const PackedWindows& packed, const EmConfig& config,
-           const std::vector<WindowGmm>* init, bool fixed_iterations)
-      : windows_(windows), packed_(packed), batch_(packed.batch), config_(config), init_(init),
+  WindowEm(const PackedWindows& packed, const EmConfig& config, const std::vector<WindowGmm>* init,
+           bool fixed_iterations)
+      : packed_(packed), batch_(packed.batch), config_(config), init_(init),
         fixed_iterations_(fixed_iterations), params_(batch_.windows.size()), fits_(batch_.windows.size()),
         prev_ll_(batch_.windows.size(), -std::numeric_limits<double>::infinity()),
         constants_(std::size_t{packed.components} * GMMX_EM_CONST_STRIDE, 0.0f), mean_f_(packed.components),
         floor_(std::max(config.reg_covar, 1e-12)), factor_(packed.components), factored_(batch_.windows.size(), 0) {
-    for (std::size_t w = 0; w < fits_.size(); ++w) fits_[w].points = batch_.windows[w].point_count;
+    for (std::size_t w = 0; w < fits_.size(); ++w) fits_[w].points = packed.support[w];
   }
 
   std::span<const float> constants() const { return constants_; }
@@ -567,7 +328,10 @@ class WindowEm {
     } else {
       Points local(3, bw.point_count);
       for (std::uint32_t i = 0; i < bw.point_count; ++i)
-        local.col(i) = (windows_.points.col(bw.point_offset + i).cast<double>() - centre).cast<float>();
+        local.col(i) = (Eigen::Vector3d(batch_.x[bw.point_offset + i], batch_.y[bw.point_offset + i],
+                                        batch_.z[bw.point_offset + i]) -
+                        centre)
+                           .cast<float>();
       params_[w] = initialise_kmeanspp(local, static_cast<int>(bw.component_count), config_, w);
     }
     fits_[w].initial = params_[w];
@@ -638,7 +402,6 @@ class WindowEm {
   }
 
  private:
-  const WindowedPoints& windows_;
   const PackedWindows& packed_;
   const rt::EmBatch& batch_;
   const EmConfig& config_;
@@ -659,8 +422,8 @@ class WindowEm {
 std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& windows, int components,
                                    const EmConfig& config, const std::vector<WindowGmm>* init, bool fixed_iterations) {
   validate_fit(windows, config, init);
-  const PackedWindows packed = pack(runtime, windows, components, init);
-  WindowEm em(windows, packed, config, init, fixed_iterations);
+  const PackedWindows packed = pack(runtime, windows, components, config, init);
+  WindowEm em(packed, config, init, fixed_iterations);
   std::vector<std::uint32_t> active;
   for (std::size_t w = 0; w < packed.batch.windows.size(); ++w)
     if (packed.batch.windows[w].point_count > 0) active.push_back(static_cast<std::uint32_t>(w));

@@ -2,6 +2,7 @@
 // Configuration of the scan-to-GMM mapping stage (Section IV-A). Plain structs; every default is
 // the paper's value or, where the paper is silent, scikit-learn's definition, with the reason.
 
+#include <cstddef>
 #include <cstdint>
 
 namespace gmmx::mapping {
@@ -25,6 +26,12 @@ struct EmConfig {
   /// 5: enough to move seeds off outliers; sklearn runs k-means to convergence, which costs more
   /// than the EM of a 10-component window.
   int kmeans_iter = 5;
+  /// Points EM fits per window (0: all). A denser window is fitted on an evenly spread subset of
+  /// this many of its points (its support, the weight of Eqs. (5)-(6), stays its full count): the
+  /// mixture is a maximum-likelihood fit of the window's distribution, which a subset of thousands of
+  /// points (hundreds per component) pins down as well as all of them. 2880: the most a window of
+  /// the paper's VLP-16 (28,800 beams, 10 windows) can hold, so its scans are fitted on every point.
+  std::size_t max_window_points = 2880;
 };
 
 /// The mapping range r_max that splits a scan comes from the system's SensorModel
