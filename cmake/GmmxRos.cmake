@@ -72,7 +72,7 @@ target_compile_definitions(gmmx_ros_bag PUBLIC GMMX_HAVE_ROSBAG=1)
 gmmx_set_target_properties(gmmx_ros_bag)
 
 # gmmx_node (roscpp): the mapping behind a ROS-free interface (C++20) and the node itself (C++17).
-set(_gmmx_node_headers ros/ros.h std_srvs/Empty.h visualization_msgs/MarkerArray.h std_msgs/UInt8MultiArray.h)
+set(_gmmx_node_headers ros/ros.h std_srvs/Empty.h visualization_msgs/MarkerArray.h std_msgs/UInt8MultiArray.h nav_msgs/Path.h)
 set(_gmmx_node_libs roscpp rosconsole xmlrpcpp)
 set(_gmmx_node_missing "")
 foreach(h IN LISTS _gmmx_node_headers)
@@ -108,3 +108,15 @@ set_target_properties(gmmx_node PROPERTIES CXX_STANDARD 17)
 target_include_directories(gmmx_node SYSTEM PRIVATE ${GMMX_ROS_INCLUDE_DIRS})
 target_link_libraries(gmmx_node PRIVATE gmmx_node_core ${GMMX_ROSCPP_LIBRARIES})
 gmmx_set_target_properties(gmmx_node)
+
+# Installed as a ROS package without catkin (docs/ros.md): bin/gmmx_node, and share/gmmx with the
+# package.xml, the launch file and a link to the node, where roslaunch looks for it once
+# ROS_PACKAGE_PATH includes the install's share folder.
+include(GNUInstallDirs)
+install(TARGETS gmmx_node RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT cli)
+install(FILES ${PROJECT_SOURCE_DIR}/tools/gmmx_node/package.xml DESTINATION ${CMAKE_INSTALL_DATADIR}/gmmx COMPONENT cli)
+install(FILES ${PROJECT_SOURCE_DIR}/tools/gmmx_node/gmmx_node.launch DESTINATION ${CMAKE_INSTALL_DATADIR}/gmmx/launch
+        COMPONENT cli)
+install(CODE "file(CREATE_LINK ../../${CMAKE_INSTALL_BINDIR}/gmmx_node
+                \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_DATADIR}/gmmx/gmmx_node\" SYMBOLIC)"
+        COMPONENT cli)

@@ -1,10 +1,12 @@
 // gmmx_node with Debian's real roscore: the test starts roscore on a free port (its own ROS_HOME and
-// log directory), the node and a test subscriber (support/node_probe.cpp), plays a bag of the cave
-// drive written with rosbag's writer (tf with tf_static) through `rosbag play`, and checks what the
-// node publishes (each keyframe's link message, one ellipsoid marker per occupied component, the
-// local grid's occupied cells) and saves (the ~save_map service and the shutdown hook) against the
-// onboard module fed the same frames. Every wait is bounded and every process is stopped, also when
-// a check fails. Skipped when gmmx_node was not built (no libroscpp-dev).
+// log directory), the node through its launch file with the planner on (roslaunch, the package on
+// ROS_PACKAGE_PATH) and a test subscriber (support/node_probe.cpp), plays a bag of the cave drive
+// written with rosbag's writer (tf with tf_static) through `rosbag play`, and checks what the node
+// publishes (each keyframe's link message, one ellipsoid marker per occupied component, the local
+// grid's occupied cells, the planned paths) and saves (the ~save_map service and the shutdown hook)
+// against the onboard module fed the same frames and planning from the same poses. Every wait is
+// bounded and every process is stopped, also when a check fails. Skipped when gmmx_node was not
+// built (no libroscpp-dev).
 #include <gtest/gtest.h>
 
 #if defined(GMMX_NODE) && defined(GMMX_HAVE_ROSBAG)
@@ -17,7 +19,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -27,6 +31,8 @@
 
 #include "pipeline/io/point_cloud_io.h"
 #include "pipeline/map/link.h"
+#include "pipeline/onboard/onboard.h"
+#include "runtime/runtime.h"
 #include "support/drive_bag.h"
 #include "support/map_reference.h"
 #include "support/test_support.h"
@@ -136,6 +142,55 @@ std::map<std::string, std::size_t> read_status(const std::string& path) {
   return s;
 }
 
+/// A path as the probe saved it: the stamp, then per pose t x y z yaw.
+struct SavedPath {
+  double stamp = 0.0;
+  std::vector<std::array<double, 5>> poses;
+};
+
+SavedPath read_path(const std::string& file) {
+  SavedPath p;
+  std::ifstream f(file);
+  f >> p.stamp;
+  std::array<double, 5> q{};
+  while (f >> q[0] >> q[1] >> q[2] >> q[3] >> q[4]) p.poses.push_back(q);
+  return p;
+}
+
+/// The exploration bounds given to the node: the drive's positions and 15 m around them, in whole
+/// metres (so that the launch arguments carry them exactly).
+Box drive_bounds(const std::vector<Frame>& frames) {
+  Eigen::Vector3d lo = frames.front().T_W_S.translation(), hi = lo;
+  for (const Frame& f : frames) {
+    lo = lo.cwiseMin(f.T_W_S.translation());
+    hi = hi.cwiseMax(f.T_W_S.translation());
+  }
+  return Box{(lo.array() - 15.0).floor().matrix().cast<float>(), (hi.array() + 15.0).ceil().matrix().cast<float>()};
+}
+
+/// What the node must plan: the onboard module fed the frames, a round from the vehicle at rest at
+/// each frame's pose once a second of stamps has passed (the first frame plans).
+std::vector<std::pair<double, planner::MotionPrimitive>> reference_plans(const std::vector<Frame>& frames,
+                                                                          const Box& bounds) {
+  rt::RuntimeOptions o;
+  o.backend = rt::BackendChoice::Cpu;
+  o.threads = 2;
+  o.quiet = true;
+  rt::Runtime runtime(o);
+  onboard::OnboardConfig c;
+  c.bounds = bounds;
+  onboard::Onboard robot(runtime, c, frames.front().T_W_S.translation());
+  std::vector<std::pair<double, planner::MotionPrimitive>> out;
+  for (const Frame& f : frames) {
+    robot.insert(f);
+    if (!out.empty() && f.t - out.back().first < 1.0) continue;
+    const Eigen::Matrix3d R = f.T_W_S.rotation();
+    const auto start = planner::State::hover(f.T_W_S.translation(), std::atan2(R(1, 0), R(0, 0)));
+    out.emplace_back(f.t, robot.plan(start).trajectory);
+  }
+  return out;
+}
+
 std::string slurp(const std::string& path) {
   try {
     return io::read_file_bytes(path);
@@ -150,8 +205,12 @@ TEST(GmmxNode, PublishesAndSavesTheKeyframesOfAPlayedBag) {
   const std::string dir = test::temp_dir("gmmx_node");
   const std::string bag = dir + "/drive.bag";
   test::write_drive_bag(bag, test::Poses::TfWithStatic, kFrames);
-  const std::vector<Keyframe> expected = test::onboard_keyframes(test::stamped_frames(kFrames), onboard::OnboardConfig{}, 2);
+  const std::vector<Frame> frames = test::stamped_frames(kFrames);
+  const std::vector<Keyframe> expected = test::onboard_keyframes(frames, onboard::OnboardConfig{}, 2);
   ASSERT_GE(expected.size(), 1u);
+  const Box bounds = drive_bounds(frames);
+  const auto plans = reference_plans(frames, bounds);
+  ASSERT_GE(plans.size(), 2u);
 
   const int port = free_port();
   ASSERT_GT(port, 0);
@@ -167,11 +226,23 @@ TEST(GmmxNode, PublishesAndSavesTheKeyframesOfAPlayedBag) {
   ASSERT_TRUE(wait_for(30.0, [] { return test::run_command("timeout 5 rostopic list > /dev/null 2>&1") == 0; }))
       << "roscore did not come up on port " << port << ":\n" << slurp(dir + "/roscore.log");
 
+  // The launch file as a user runs it: the package (its package.xml and the node) on ROS_PACKAGE_PATH.
+  const std::string pkg = dir + "/packages/gmmx";
+  fs::create_directories(pkg);
+  fs::copy_file(std::string(GMMX_SOURCE_DIR) + "/tools/gmmx_node/package.xml", pkg + "/package.xml");
+  fs::create_symlink(GMMX_NODE, pkg + "/gmmx_node");
+  ::setenv("ROS_PACKAGE_PATH", (dir + "/packages").c_str(), 1);
   const std::string saved = dir + "/saved.gmmx";
-  Child node({GMMX_NODE, "cloud_in:=/points", "_frame_id:=map", "_save_path:=" + saved, "_queue_size:=100", "_backend:=cpu",
-              "_threads:=2"},
-             dir + "/node.log");
-  Child probe({GMMX_NODE_PROBE, dir + "/probe", "/gmmx_node"}, dir + "/probe.log");
+  std::vector<std::string> launch = {"roslaunch", std::string(GMMX_SOURCE_DIR) + "/tools/gmmx_node/gmmx_node.launch",
+                                     "cloud_in:=/points", "frame_id:=map", "save_path:=" + saved, "queue_size:=100",
+                                     "backend:=cpu", "threads:=2", "planner:=true"};
+  const char* axes[] = {"x", "y", "z"};
+  for (int a = 0; a < 3; ++a) {
+    launch.push_back(std::string("bounds_min_") + axes[a] + ":=" + std::to_string(bounds.min[a]));
+    launch.push_back(std::string("bounds_max_") + axes[a] + ":=" + std::to_string(bounds.max[a]));
+  }
+  Child node(launch, dir + "/node.log");
+  Child probe({GMMX_NODE_PROBE, dir + "/probe", "/gmmx_node", "path"}, dir + "/probe.log");
   ASSERT_TRUE(wait_for(30.0, [&] { return fs::exists(dir + "/probe/ready"); }))
       << "the node's topics did not connect:\n" << slurp(dir + "/node.log") << slurp(dir + "/probe.log");
 
@@ -205,6 +276,26 @@ TEST(GmmxNode, PublishesAndSavesTheKeyframesOfAPlayedBag) {
   EXPECT_EQ(st.at("markers"), components);
   EXPECT_EQ(st.at("grid_messages"), kFrames);
   EXPECT_GT(st.at("grid_points"), 100u);
+  // The planned paths: one per planning round, each the reference's chosen primitive sampled from
+  // t = 0 (the frame's pose) to its end at most 0.1 s apart.
+  ASSERT_EQ(st.at("paths"), plans.size());
+  for (std::size_t k = 0; k < plans.size(); ++k) {
+    const SavedPath p = read_path(dir + "/probe/path_" + std::to_string(k) + ".txt");
+    const auto& [t, trajectory] = plans[k];
+    EXPECT_NEAR(p.stamp, t, test::kStampTolerance) << "path " << k;
+    ASSERT_GE(p.poses.size(), 2u) << "path " << k;
+    EXPECT_NEAR(p.poses.front()[0], 0.0, 1e-6);
+    EXPECT_NEAR(p.poses.back()[0], trajectory.duration_s(), 1e-6) << "path " << k;
+    for (std::size_t i = 0; i < p.poses.size(); ++i) {
+      const auto& q = p.poses[i];
+      if (i > 0) {
+        EXPECT_LE(q[0] - p.poses[i - 1][0], 0.1 + 1e-6);
+      }
+      const planner::State s = trajectory.at(q[0]);
+      EXPECT_LT((Eigen::Vector3d(q[1], q[2], q[3]) - s.position).norm(), 1e-3) << "path " << k << " pose " << i;
+      EXPECT_NEAR(std::remainder(q[4] - s.yaw, 2.0 * M_PI), 0.0, 1e-3) << "path " << k << " pose " << i;
+    }
+  }
   roscore.stop(20.0);
 }
 

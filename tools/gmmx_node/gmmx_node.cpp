@@ -1,8 +1,9 @@
 // gmmx_node: the onboard GMM mapping as a ROS 1 node (docs/ros.md). Subscribes to a PointCloud2
 // topic (cloud_in) and tf; publishes each keyframe's link message (~keyframes), the occupied GMM
 // ellipsoids as a MarkerArray (~occupied_gmm, rviz shows the map as the paper's Fig. 8 does) and
-// the local grid's occupied cells as a PointCloud2 (~local_grid); ~save_map (std_srvs/Empty) and
-// shutdown write the map to ~save_path. Built as C++17 (ROS 1 headers): the mapping lives in
+// the local grid's occupied cells as a PointCloud2 (~local_grid) and, with ~planner/enabled, the
+// chosen motion primitive as a nav_msgs/Path (~path); ~save_map (std_srvs/Empty) and shutdown write
+// the map to ~save_path. Built as C++17 (ROS 1 headers): the mapping lives in
 // node_core.h behind a ROS-free interface.
 #include <signal.h>
 
@@ -10,8 +11,10 @@
 #include <cmath>
 #include <deque>
 #include <memory>
+#include <optional>
 #include <string>
 
+#include <nav_msgs/Path.h>
 #include <ros/ros.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <sensor_msgs/point_cloud2_iterator.h>
@@ -62,17 +65,27 @@ class GmmxNode {
     pnh.param<std::string>("save_path", save_path_, "");
     pnh.param("queue_size", queue_size_, 10);
     pnh.param("publish_grid", publish_grid_, true);
+    pnh.param("planner/enabled", p.planner, p.planner);
+    pnh.param("planner/period", p.plan_period_s, p.plan_period_s);
+    pnh.param("planner/path_step", p.path_step_s, p.path_step_s);
+    const char* axes[] = {"x", "y", "z"};
+    for (int a = 0; a < 3; ++a) {
+      pnh.param(std::string("bounds/min_") + axes[a], p.bounds_min[a], p.bounds_min[a]);
+      pnh.param(std::string("bounds/max_") + axes[a], p.bounds_max[a], p.bounds_max[a]);
+    }
     core_ = std::make_unique<gmmx::node::NodeCore>(p);
 
     keyframes_pub_ = pnh.advertise<std_msgs::UInt8MultiArray>("keyframes", 100);
     markers_pub_ = pnh.advertise<visualization_msgs::MarkerArray>("occupied_gmm", 100);
     grid_pub_ = pnh.advertise<sensor_msgs::PointCloud2>("local_grid", 1);
+    if (p.planner) path_pub_ = pnh.advertise<nav_msgs::Path>("path", 10);
     save_srv_ = pnh.advertiseService("save_map", &GmmxNode::on_save, this);
     cloud_sub_ = nh.subscribe("cloud_in", static_cast<std::uint32_t>(queue_size_), &GmmxNode::on_cloud, this);
     tf_sub_ = nh.subscribe("/tf", 1000, &GmmxNode::on_tf, this);
     tf_static_sub_ = nh.subscribe("/tf_static", 1000, &GmmxNode::on_tf_static, this);
-    ROS_INFO("gmmx_node: mapping %s in frame '%s' (r_max %.2f m, W %d, M %d, backend %s)",
-             cloud_sub_.getTopic().c_str(), frame_id_.c_str(), p.r_max_m, p.windows, p.components, core_->backend().c_str());
+    ROS_INFO("gmmx_node: mapping %s in frame '%s' (r_max %.2f m, W %d, M %d, backend %s, planner %s)",
+             cloud_sub_.getTopic().c_str(), frame_id_.c_str(), p.r_max_m, p.windows, p.components, core_->backend().c_str(),
+             p.planner ? "on" : "off");
   }
 
   void save() {
@@ -129,12 +142,15 @@ class GmmxNode {
     pose.q[2] = T.transform.rotation.y;
     pose.q[3] = T.transform.rotation.z;
     std::vector<gmmx::node::KeyframeMessage> sent;
+    std::optional<gmmx::node::PlannedPath> path;
     try {
       sent = core_->insert(to_gmmx(m, cloud_sub_.getTopic()), pose);
+      path = core_->plan(m.header.stamp.toSec(), pose);
     } catch (const std::exception& e) {
       ROS_ERROR("gmmx_node: %s", e.what());
       return;
     }
+    if (path) publish_path(m.header.stamp, *path);
     for (const auto& k : sent) {
       std_msgs::UInt8MultiArray msg;
       std_msgs::MultiArrayDimension dim;
@@ -184,6 +200,27 @@ class GmmxNode {
     markers_pub_.publish(arr);
   }
 
+  /// The planned primitive in the map frame: each pose stamped at the cloud's stamp plus its time
+  /// along the primitive, oriented by its yaw.
+  void publish_path(const ros::Time& stamp, const gmmx::node::PlannedPath& path) {
+    nav_msgs::Path msg;
+    msg.header.frame_id = frame_id_;
+    msg.header.stamp = stamp;
+    for (const auto& q : path.poses) {
+      geometry_msgs::PoseStamped ps;
+      ps.header.frame_id = frame_id_;
+      ps.header.stamp = stamp + ros::Duration(q.t);
+      ps.pose.position.x = q.position[0];
+      ps.pose.position.y = q.position[1];
+      ps.pose.position.z = q.position[2];
+      ps.pose.orientation.w = std::cos(0.5 * q.yaw);
+      ps.pose.orientation.z = std::sin(0.5 * q.yaw);
+      msg.poses.push_back(ps);
+    }
+    if (path.stopped) ROS_WARN("gmmx_node: no feasible motion primitive at %.3f s: stopping", stamp.toSec());
+    path_pub_.publish(msg);
+  }
+
   void publish_grid(const ros::Time& stamp) {
     if (grid_pub_.getNumSubscribers() == 0) return;
     const std::vector<float> xyz = core_->occupied_cells();
@@ -217,7 +254,7 @@ class GmmxNode {
   int queue_size_ = 10;
   bool publish_grid_ = true;
   std::deque<sensor_msgs::PointCloud2::ConstPtr> pending_;
-  ros::Publisher keyframes_pub_, markers_pub_, grid_pub_;
+  ros::Publisher keyframes_pub_, markers_pub_, grid_pub_, path_pub_;
   ros::ServiceServer save_srv_;
   ros::Subscriber cloud_sub_, tf_sub_, tf_static_sub_;
 };

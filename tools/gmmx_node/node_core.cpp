@@ -1,6 +1,8 @@
 #include "tools/gmmx_node/node_core.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 
 #include <Eigen/Eigenvalues>
@@ -17,6 +19,9 @@ struct NodeCore::Impl {
   onboard::OnboardConfig config;
   std::unique_ptr<onboard::Onboard> robot;
   std::size_t scans = 0;
+  bool planner = false;
+  double plan_period_s = 1.0, path_step_s = 0.1;
+  std::optional<double> last_plan_s;
 
   explicit Impl(rt::RuntimeOptions o) : runtime(o) {}
 };
@@ -39,9 +44,22 @@ onboard::OnboardConfig onboard_config(const NodeParams& p) {
   c.mapping.components = p.components;
   c.grid.resolution_m = static_cast<float>(p.resolution_m);
   c.map.keyframe_half_extent_m = Eigen::Vector3d(p.keyframe_half_extent_m[0], p.keyframe_half_extent_m[1], p.keyframe_half_extent_m[2]);
-  // The planner is off: the bounds only need to be valid.
-  const auto lim = static_cast<float>(io::input_limits().max_coordinate_m);
-  c.bounds = Box{Eigen::Vector3f::Constant(-lim), Eigen::Vector3f::Constant(lim)};
+  if (p.planner) {
+    if (!(p.plan_period_s > 0.0) || !std::isfinite(p.plan_period_s))
+      throw std::invalid_argument("parameter planner/period must be a positive number of seconds");
+    if (!(p.path_step_s > 0.0) || !std::isfinite(p.path_step_s))
+      throw std::invalid_argument("parameter planner/path_step must be a positive number of seconds");
+    const Eigen::Vector3d lo(p.bounds_min[0], p.bounds_min[1], p.bounds_min[2]);
+    const Eigen::Vector3d hi(p.bounds_max[0], p.bounds_max[1], p.bounds_max[2]);
+    if (!lo.allFinite() || !hi.allFinite() || !(lo.array() < hi.array()).all())
+      throw std::invalid_argument("parameters bounds_min and bounds_max must be finite with bounds_min < bounds_max "
+                                  "(the planner's exploration bounds)");
+    c.bounds = Box{lo.cast<float>(), hi.cast<float>()};
+  } else {
+    // The planner is off: the bounds only need to be valid.
+    const auto lim = static_cast<float>(io::input_limits().max_coordinate_m);
+    c.bounds = Box{Eigen::Vector3f::Constant(-lim), Eigen::Vector3f::Constant(lim)};
+  }
   c.validate();
   return c;
 }
@@ -50,9 +68,23 @@ onboard::OnboardConfig onboard_config(const NodeParams& p) {
 
 NodeCore::NodeCore(const NodeParams& params) : impl_(std::make_unique<Impl>(runtime_options(params))) {
   impl_->config = onboard_config(params);
+  impl_->planner = params.planner;
+  impl_->plan_period_s = params.plan_period_s;
+  impl_->path_step_s = params.path_step_s;
 }
 
 NodeCore::~NodeCore() = default;
+
+namespace {
+
+Pose pose_of(const ros::RigidTransform& T) {
+  Pose p = Pose::Identity();
+  p.translate(Eigen::Vector3d(T.t[0], T.t[1], T.t[2]));
+  p.rotate(Eigen::Quaterniond(T.q[0], T.q[1], T.q[2], T.q[3]).normalized());
+  return p;
+}
+
+}  // namespace
 
 std::vector<KeyframeMessage> NodeCore::insert(const io::PointCloud2& cloud, const ros::RigidTransform& T) {
   char name[64];
@@ -60,9 +92,7 @@ std::vector<KeyframeMessage> NodeCore::insert(const io::PointCloud2& cloud, cons
   io::DecodedCloud d = io::decode_pointcloud2(cloud, cloud.topic + name);
   Frame f;
   f.t = cloud.stamp_s;
-  f.T_W_S = Pose::Identity();
-  f.T_W_S.translate(Eigen::Vector3d(T.t[0], T.t[1], T.t[2]));
-  f.T_W_S.rotate(Eigen::Quaterniond(T.q[0], T.q[1], T.q[2], T.q[3]).normalized());
+  f.T_W_S = pose_of(T);
   f.points = std::move(d.points);
   f.sequence = impl_->scans;
   if (!impl_->robot) impl_->robot = std::make_unique<onboard::Onboard>(impl_->runtime, impl_->config, f.T_W_S.translation());
@@ -70,6 +100,31 @@ std::vector<KeyframeMessage> NodeCore::insert(const io::PointCloud2& cloud, cons
   ++impl_->scans;
   std::vector<KeyframeMessage> out;
   for (auto& m : impl_->robot->take_outbox()) out.push_back({m.id, m.t, std::move(m.bytes)});
+  return out;
+}
+
+std::optional<PlannedPath> NodeCore::plan(double stamp_s, const ros::RigidTransform& T) {
+  if (!impl_->planner || !impl_->robot) return std::nullopt;
+  if (impl_->last_plan_s && stamp_s - *impl_->last_plan_s < impl_->plan_period_s) return std::nullopt;
+  impl_->last_plan_s = stamp_s;
+  const Pose pose = pose_of(T);
+  const Eigen::Matrix3d R = pose.rotation();
+  const planner::State start = planner::State::hover(pose.translation(), std::atan2(R(1, 0), R(0, 0)));
+  const planner::PlanResult r = impl_->robot->plan(start);
+  PlannedPath out;
+  out.stamp_s = stamp_s;
+  out.stopped = r.stopped;
+  const double T_end = r.trajectory.duration_s();
+  const auto steps = static_cast<std::size_t>(std::ceil(T_end / impl_->path_step_s - 1e-9));
+  for (std::size_t i = 0; i <= steps; ++i) {
+    const double t = std::min(T_end, static_cast<double>(i) * impl_->path_step_s);
+    const planner::State s = r.trajectory.at(t);
+    PathPose q;
+    q.t = t;
+    for (int a = 0; a < 3; ++a) q.position[a] = s.position[a];
+    q.yaw = s.yaw;
+    out.poses.push_back(q);
+  }
   return out;
 }
 

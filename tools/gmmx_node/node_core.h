@@ -1,13 +1,15 @@
 #pragma once
 // The gmmx ROS node's mapping, apart from ROS (docs/ros.md): the onboard module (planner off) fed
 // PointCloud2 messages at their sensor poses, and what the node publishes from it: each keyframe's
-// link message, the occupied GMM components as ellipsoids, the local grid's occupied cells.
+// link message, the occupied GMM components as ellipsoids, the local grid's occupied cells and,
+// with the planner on, the chosen motion primitive sampled as a path.
 // This header is ROS-free C++17 like pipeline/ros/bag_reader.h: gmmx_node.cpp (roscpp, C++17)
 // includes it, node_core.cpp (C++20) implements it.
 
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +28,13 @@ struct NodeParams {
   std::uint64_t seed = 1;
   std::string backend = "auto";    ///< auto, cpu or opencl
   int threads = 0;                 ///< 0: the default budget
+  /// The onboard planner (Algorithm 1) from each cloud's pose, at most once per plan_period_s of
+  /// cloud stamps; it needs the exploration bounds (the geofence, world frame).
+  bool planner = false;
+  double plan_period_s = 1.0;      ///< the paper plans at 1 Hz
+  double path_step_s = 0.1;        ///< spacing of the published path's poses along the primitive
+  double bounds_min[3] = {0.0, 0.0, 0.0};
+  double bounds_max[3] = {0.0, 0.0, 0.0};
 };
 
 /// One link message: a keyframe as the robot transmits it.
@@ -45,6 +54,20 @@ struct Ellipsoid {
   double weight = 0.0;
 };
 
+/// One pose of a published path: time from the plan's start, position, yaw (rad, about z).
+struct PathPose {
+  double t = 0.0;
+  double position[3] = {0.0, 0.0, 0.0};
+  double yaw = 0.0;
+};
+
+/// The trajectory of one planning round, sampled every path_step_s over the primitive's duration.
+struct PlannedPath {
+  double stamp_s = 0.0;   ///< the cloud stamp the round planned at (pose times are relative to it)
+  bool stopped = false;   ///< no feasible candidate: the stopping primitive
+  std::vector<PathPose> poses;
+};
+
 class NodeCore {
  public:
   /// Throws std::invalid_argument naming a bad parameter.
@@ -56,6 +79,11 @@ class NodeCore {
   /// Maps one cloud taken at T_W_S; returns the keyframe messages it produced (zero or one).
   /// Throws io::FormatError for a malformed cloud (the node logs it and goes on).
   std::vector<KeyframeMessage> insert(const io::PointCloud2& cloud, const ros::RigidTransform& T_W_S);
+  /// With the planner on: a planning round from the vehicle at rest at T_W_S (tf gives no velocity)
+  /// when plan_period_s has passed since the last round (in cloud stamps), after the cloud at
+  /// stamp_s was inserted; nullopt when the planner is off, no cloud was mapped yet or a round is
+  /// not due.
+  std::optional<PlannedPath> plan(double stamp_s, const ros::RigidTransform& T_W_S);
   /// The occupied components of every keyframe so far.
   std::vector<Ellipsoid> occupied_ellipsoids() const;
   /// Centres of the local grid's occupied cells, x y z interleaved.
