@@ -40,6 +40,7 @@ add_library(gmmx_decoders STATIC
   ${GMMX_ROOT}/pipeline/io/point_cloud_io.cpp
   ${GMMX_ROOT}/pipeline/io/pcd_format.cpp
   ${GMMX_ROOT}/pipeline/io/lzf.cpp
+  ${GMMX_ROOT}/pipeline/io/pointcloud2.cpp
   ${GMMX_ROOT}/pipeline/map/link.cpp
   ${GMMX_ROOT}/pipeline/map/link_v2.cpp
   ${GMMX_ROOT}/pipeline/mapping/gmm_json.cpp
@@ -75,3 +76,4 @@ gmmx_fuzz_target(obj fuzz_mesh.cpp GMMX_FUZZ_MESH=parse_obj)
 gmmx_fuzz_target(ply_mesh fuzz_mesh.cpp GMMX_FUZZ_MESH=parse_ply_mesh)
 gmmx_fuzz_target(poses fuzz_poses.cpp)
 gmmx_fuzz_target(keyframe_json fuzz_keyframe_json.cpp)
+gmmx_fuzz_target(pointcloud2 fuzz_pointcloud2.cpp)

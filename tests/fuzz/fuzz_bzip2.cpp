@@ -1,6 +1,18 @@
 // bzip2 input (".bz2" files): decompression of one or more streams, bounded by the input limit.
+// The target lowers max_bytes to 1 MiB (16 of the decoder's 64 KiB output chunks): a few bytes of
+// bzip2 expand to many MB, and growing the output towards the default 256 MiB cap on such inputs
+// spent most of the run in page faults. Every path stays reachable: multi-chunk and multi-stream
+// output below the cap, the cap itself, truncated and corrupt streams.
+#include "pipeline/io/input_limits.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "tests/fuzz/fuzz_common.h"
+
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  gmmx::io::InputLimits limits = gmmx::io::input_limits();
+  limits.max_bytes = std::size_t{1} << 20;
+  gmmx::io::set_input_limits(limits);
+  return 0;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace gmmx;

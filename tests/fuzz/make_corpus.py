@@ -126,6 +126,22 @@ def main():
     put("link", "raw_scan.msg", raw_scan)
     put("link", "map.gmmx", keyframe + keyframe)
 
+    # PointCloud2 (fuzz_pointcloud2's layout): x y z float32 little endian, one row; an organised 2 x 2
+    # cloud, float64 big endian, padded rows and a NaN point; x y z intensity with a ring field.
+    def cloud2(height, width, point_step, row_step, big, fields, data):
+        head = struct.pack("<4IBB", height, width, point_step, row_step, 1 if big else 0, len(fields))
+        return head + b"".join(struct.pack("<BIBI", name, offset, datatype, 1) for name, offset, datatype in fields) + data
+    xyz_f32 = [(0, 0, 7), (1, 4, 7), (2, 8, 7)]
+    put("pointcloud2", "xyz_f32.bin", cloud2(1, 3, 12, 36, False, xyz_f32,
+                                             b"".join(struct.pack("<3f", *p[:3]) for p in POINTS)))
+    nan = float("nan")
+    grid = [POINTS[0][:3], POINTS[1][:3], (nan, nan, nan), POINTS[2][:3]]
+    rows = [b"".join(struct.pack(">3d", *p) for p in grid[r * 2:r * 2 + 2]) + b"\0" * 8 for r in range(2)]
+    put("pointcloud2", "organised_f64_be.bin", cloud2(2, 2, 24, 56, True, [(0, 0, 8), (1, 8, 8), (2, 16, 8)],
+                                                      b"".join(rows)))
+    ring = b"".join(struct.pack("<4fH", *p, 3) for p in POINTS)
+    put("pointcloud2", "intensity_ring.bin", cloud2(1, 3, 18, 54, False, xyz_f32 + [(3, 12, 7), (4, 16, 4)], ring))
+
 
 if __name__ == "__main__":
     main()
