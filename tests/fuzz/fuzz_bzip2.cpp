@@ -1,8 +1,8 @@
 // bzip2 input (".bz2" files): decompression of one or more streams, bounded by the input limit.
-// The target lowers max_bytes to 1 MiB (16 of the decoder's 64 KiB output chunks): a few bytes of
-// bzip2 expand to many MB, and growing the output towards the default 256 MiB cap on such inputs
-// spent most of the run in page faults. Every path stays reachable: multi-chunk and multi-stream
-// output below the cap, the cap itself, truncated and corrupt streams.
+// The target lowers max_bytes to 1 MiB (16 of the decoder's 64 KiB output chunks), so no input can
+// make one execution grow its output to the default 256 MiB; every path stays reachable: multi-chunk
+// and multi-stream output below the cap, the cap itself, truncated and corrupt streams. The seeds
+// use 100 kB blocks (make_corpus.py says why).
 #include "pipeline/io/input_limits.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "tests/fuzz/fuzz_common.h"

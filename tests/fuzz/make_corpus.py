@@ -82,10 +82,13 @@ def main():
     put("lzf", "literals.lzf", struct.pack("<H", len(soa)) + lzf)
     put("lzf", "backref.lzf", struct.pack("<H", len(raw)) + bytes([3]) + b"abcd" + bytes([(4 << 5) | 0, 3]))
 
-    # bzip2: one stream, and two concatenated streams.
+    # bzip2: one stream, and two concatenated streams, with 100 kB blocks (BZh1): libbz2 allocates 4
+    # bytes per block byte when a block starts, and with 900 kB blocks (BZh9) allocating and poisoning
+    # those 3.6 MB under ASan took most of each execution; one BZh9 seed keeps that size in the corpus.
     text = "".join(f"{x} {y} {z}\n" for x, y, z, _ in POINTS).encode()
-    put("bzip2", "one.xyz.bz2", bz2.compress(text))
-    put("bzip2", "two.xyz.bz2", bz2.compress(text) + bz2.compress(b"# second stream\n"))
+    put("bzip2", "one.xyz.bz2", bz2.compress(text, compresslevel=1))
+    put("bzip2", "two.xyz.bz2", bz2.compress(text, compresslevel=1) + bz2.compress(b"# second stream\n", compresslevel=1))
+    put("bzip2", "level9.xyz.bz2", bz2.compress(text, compresslevel=9))
 
     # Meshes: an OBJ tetrahedron with v/vt/vn corners and negative indices, a PLY tetrahedron.
     put("obj", "tetra.obj", "# tetrahedron\no tetra\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 0 0 1\nvt 0 0\n"
