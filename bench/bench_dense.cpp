@@ -84,13 +84,13 @@ void BM_Split(benchmark::State& state, int beams, double r_max) {
 }
 
 /// Windows, EM and merge of a split scan (what fit_scan adds to the split), with the default
-/// max_window_points (dense windows fitted on an evenly spread subset) or, as the baseline, on every
-/// point (max_window_points 0). Counters: the stages' mean wall times (ms) and EM iterations.
-void fit_case(benchmark::State& state, int beams, double r_max, std::size_t max_window_points) {
+/// max_points_per_component (dense windows fitted on an evenly spread subset) or, as the baseline, on every
+/// point (max_points_per_component 0). Counters: the stages' mean wall times (ms) and EM iterations.
+void fit_case(benchmark::State& state, int beams, double r_max, std::size_t max_points_per_component) {
   const Scan& s = scan(beams);
   rt::Runtime runtime(cpu(0));
   mapping::MappingConfig cfg;
-  cfg.em.max_window_points = max_window_points;
+  cfg.em.max_points_per_component = max_points_per_component;
   const auto split = runtime.threads().run([&] { return mapping::split_scan(s.frame, sensor(r_max), cfg); });
   double windows_s = 0.0, em_s = 0.0, merge_s = 0.0;
   int max_iterations = 0;
@@ -113,7 +113,7 @@ void fit_case(benchmark::State& state, int beams, double r_max, std::size_t max_
 }
 
 void BM_Fit(benchmark::State& state, int beams, double r_max) {
-  fit_case(state, beams, r_max, mapping::EmConfig{}.max_window_points);
+  fit_case(state, beams, r_max, mapping::EmConfig{}.max_points_per_component);
 }
 
 /// Baseline of BM_Fit: EM on every point of every window.

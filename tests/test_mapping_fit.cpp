@@ -247,7 +247,7 @@ TEST(FitScanCpu, KeyframeIsBitIdenticalWhateverTheThreadCount) {
   }
 }
 
-// Dense windows (more than em.max_window_points points) are fitted on an evenly spread subset: the
+// Dense windows (more than em.max_points_per_component points per component) are fitted on an evenly spread subset: the
 // merged mixtures must explain every point of the scan as well as the fit on all points does, keep
 // the full supports, and leave VLP-16 scans (at most 2880 points per window) exactly as before.
 TEST(FitScanCpu, DenseWindowsFittedOnASubsetExplainTheWholeScan) {
@@ -262,8 +262,8 @@ TEST(FitScanCpu, DenseWindowsFittedOnASubsetExplainTheWholeScan) {
   o.threads = 2;
   rt::Runtime runtime(o);
   mapping::MappingConfig subset, all;
-  all.em.max_window_points = 0;
-  ASSERT_EQ(subset.em.max_window_points, 2880u);
+  all.em.max_points_per_component = 0;
+  ASSERT_EQ(subset.em.max_points_per_component, 288u);
   const auto a = mapping::fit_scan(runtime, frame, SensorModel{}, subset);
   const auto b = mapping::fit_scan(runtime, frame, SensorModel{}, all);
   const auto split = mapping::split_scan(frame, SensorModel{}, subset);
@@ -296,6 +296,17 @@ TEST(FitScanCpu, DenseWindowsFittedOnASubsetExplainTheWholeScan) {
                         c.occupied.size() * sizeof(GaussianComponent)),
             0);
   EXPECT_EQ(std::memcmp(c.free.components.data(), d.free.components.data(), c.free.size() * sizeof(GaussianComponent)), 0);
+  // Windowless (1 x 100), the paper's baseline: one window of the whole scan, 100 components, so
+  // the limit (28,800 points) leaves it alone too.
+  mapping::MappingConfig subset1 = subset, all1 = all;
+  subset1.windows = all1.windows = 1;
+  subset1.components = all1.components = 100;
+  const auto e = mapping::fit_scan(runtime, vlp16, SensorModel{}, subset1);
+  const auto f = mapping::fit_scan(runtime, vlp16, SensorModel{}, all1);
+  ASSERT_EQ(e.occupied.size(), f.occupied.size());
+  EXPECT_EQ(std::memcmp(e.occupied.components.data(), f.occupied.components.data(),
+                        e.occupied.size() * sizeof(GaussianComponent)),
+            0);
 }
 
 TEST(Merge, WeightsFollowEquationSixExactlyAndSumToOne) {

@@ -73,7 +73,7 @@ GMMX_CONFIG_ENUM(sim::TraceMode, 2, {sim::TraceMode::Single, "single"}, {sim::Tr
 GMMX_CONFIG_FIELDS(SensorModel, v("r_max_m", c.r_max_m); v("p_hit", c.p_hit); v("p_miss", c.p_miss);
                    v("p_clamp_min", c.p_clamp_min); v("p_clamp_max", c.p_clamp_max); v("p_occupied", c.p_occupied););
 GMMX_CONFIG_FIELDS(mapping::EmConfig, v("max_iter", c.max_iter); v("tol", c.tol); v("reg_covar", c.reg_covar);
-                   v("seed", c.seed); v("kmeans_iter", c.kmeans_iter); v("max_window_points", c.max_window_points););
+                   v("seed", c.seed); v("kmeans_iter", c.kmeans_iter); v("max_points_per_component", c.max_points_per_component););
 GMMX_CONFIG_FIELDS(mapping::MappingConfig, v("windows", c.windows); v("components", c.components);
                    v("min_range_m", c.min_range_m); v("em", c.em););
 GMMX_CONFIG_FIELDS(GmmMapConfig, v("keyframe_half_extent_m", c.keyframe_half_extent_m);

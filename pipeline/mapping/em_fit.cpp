@@ -205,22 +205,24 @@ struct PackedWindows {
   std::uint32_t components = 0;  ///< over all windows
 };
 
-/// Points EM fits of a window of n points: all, or max_window_points of them (0: no limit).
-std::size_t fitted_points(std::size_t n, std::size_t max_window_points) {
-  return max_window_points > 0 ? std::min(n, max_window_points) : n;
+/// Points EM fits of a window of n points and k components: all, or per_component * k of them
+/// (per_component 0: no limit).
+std::size_t fitted_points(std::size_t n, std::size_t k, std::size_t per_component) {
+  return per_component > 0 ? std::min(n, per_component * std::max<std::size_t>(k, 1)) : n;
 }
 
 /// Window layout: point ranges (the fitted points, back to back) and component ranges
 /// (min(components, fitted points) or the init's size).
 void lay_out(const WindowedPoints& windows, int components, const std::vector<WindowGmm>* init,
-             std::size_t max_window_points, PackedWindows& p) {
+             std::size_t max_points_per_component, PackedWindows& p) {
   const std::size_t W = windows.windows();
   p.batch.windows.resize(W);
   p.support.resize(W);
   std::size_t offset = 0;
   for (std::size_t w = 0; w < W; ++w) {
     p.support[w] = windows.offsets[w + 1] - windows.offsets[w];
-    const std::size_t n = fitted_points(p.support[w], max_window_points);
+    const auto k_wanted = static_cast<std::size_t>(init ? (*init)[w].size() : static_cast<std::size_t>(std::max(components, 0)));
+    const std::size_t n = fitted_points(p.support[w], k_wanted, max_points_per_component);
     auto& bw = p.batch.windows[w];
     bw.point_offset = static_cast<std::uint32_t>(offset);
     bw.point_count = static_cast<std::uint32_t>(n);
@@ -289,7 +291,7 @@ PackedWindows pack(rt::Runtime& runtime, const WindowedPoints& windows, int comp
   PackedWindows p;
   const std::size_t W = windows.windows();
   p.centre.assign(W, Eigen::Vector3d::Zero());
-  lay_out(windows, components, init, config.max_window_points, p);
+  lay_out(windows, components, init, config.max_points_per_component, p);
   const std::size_t N = W > 0 ? std::size_t{p.batch.windows.back().point_offset} + p.batch.windows.back().point_count : 0;
   p.batch.x.resize(N);
   p.batch.y.resize(N);

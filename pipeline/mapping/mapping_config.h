@@ -26,12 +26,13 @@ struct EmConfig {
   /// 5: enough to move seeds off outliers; sklearn runs k-means to convergence, which costs more
   /// than the EM of a 10-component window.
   int kmeans_iter = 5;
-  /// Points EM fits per window (0: all). A denser window is fitted on an evenly spread subset of
-  /// this many of its points (its support, the weight of Eqs. (5)-(6), stays its full count): the
-  /// mixture is a maximum-likelihood fit of the window's distribution, which a subset of thousands of
-  /// points (hundreds per component) pins down as well as all of them. 2880: the most a window of
-  /// the paper's VLP-16 (28,800 beams, 10 windows) can hold, so its scans are fitted on every point.
-  std::size_t max_window_points = 2880;
+  /// Points EM fits per component of a window (0: all). A window of more than this times its
+  /// components is fitted on an evenly spread subset of that many of its points (its support, the
+  /// weight of Eqs. (5)-(6), stays its full count): the mixture is a maximum-likelihood fit of the
+  /// window's distribution from hundreds of points per component. 288: a window of the paper's
+  /// VLP-16 (28,800 beams) holds at most 2880 points for 10 components (10 windows) and 28,800 for
+  /// 100 (windowless), so its scans are fitted on every point either way.
+  std::size_t max_points_per_component = 288;
 };
 
 /// The mapping range r_max that splits a scan comes from the system's SensorModel
