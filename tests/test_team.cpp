@@ -22,7 +22,7 @@ namespace fs = std::filesystem;
 #ifdef GMMX_HAVE_DDS
 
 /// A DDS domain per test (and per test process, so parallel ctest runs do not meet).
-int domain_for(int test) { return 100 + static_cast<int>(getpid() % 20) * 8 + test; }
+int domain_for(int test) { return 100 + static_cast<int>(getpid() % 16) * 8 + test; }  // <= 227: DDS domains end at 232
 
 nlohmann::json read_json(const fs::path& p) {
   std::ifstream f(p);
