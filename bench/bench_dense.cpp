@@ -128,15 +128,21 @@ void BM_SplitAndFit(benchmark::State& state, int beams, double r_max) {
   label(state, s, r_max, &runtime);
 }
 
+/// The onboard module's config for a scan of mapping range r_max, bounded only by the input limits.
+onboard::OnboardConfig onboard_config(double r_max) {
+  onboard::OnboardConfig cfg;
+  cfg.sensor = sensor(r_max);
+  const auto lim = static_cast<float>(io::input_limits().max_coordinate_m);
+  cfg.bounds = Box{Eigen::Vector3f::Constant(-lim), Eigen::Vector3f::Constant(lim)};
+  return cfg;
+}
+
 /// The onboard module's whole insert of the scan as a new keyframe (split, fit, local-grid
 /// insertion by resampling and ray tracing, encode): a fresh module per iteration, setup untimed.
 void BM_OnboardKeyframe(benchmark::State& state, int beams, double r_max) {
   const Scan& s = scan(beams);
   rt::Runtime runtime(cpu(0));
-  onboard::OnboardConfig cfg;
-  cfg.sensor = sensor(r_max);
-  const auto lim = static_cast<float>(io::input_limits().max_coordinate_m);
-  cfg.bounds = Box{Eigen::Vector3f::Constant(-lim), Eigen::Vector3f::Constant(lim)};
+  const onboard::OnboardConfig cfg = onboard_config(r_max);
   for (auto _ : state) {
     state.PauseTiming();
     auto robot = std::make_unique<onboard::Onboard>(runtime, cfg, s.frame.T_W_S.translation());
@@ -155,10 +161,7 @@ void BM_OnboardKeyframe(benchmark::State& state, int beams, double r_max) {
 void BM_OnboardScan(benchmark::State& state, int beams, double r_max) {
   const Scan& s = scan(beams);
   rt::Runtime runtime(cpu(0));
-  onboard::OnboardConfig cfg;
-  cfg.sensor = sensor(r_max);
-  const auto lim = static_cast<float>(io::input_limits().max_coordinate_m);
-  cfg.bounds = Box{Eigen::Vector3f::Constant(-lim), Eigen::Vector3f::Constant(lim)};
+  const onboard::OnboardConfig cfg = onboard_config(r_max);
   onboard::Onboard robot(runtime, cfg, s.frame.T_W_S.translation());
   robot.insert(s.frame);
   for (auto _ : state) {

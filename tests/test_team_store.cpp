@@ -306,10 +306,7 @@ TEST(OnboardMerge, PeersKeyframesEnterTheMapAndTheLocalGridOnceEach) {
   rt::Runtime runtime(test::cpu_options(2));
   onboard::Onboard robot(runtime, o.onboard, o.home);
   LocalGrid reference(o.onboard.grid, o.onboard.sensor, o.home);
-  ReconstructionOptions ro;
-  ro.seed = o.onboard.seed;
-  ro.sample_ratio = o.onboard.resample_ratio;
-  ro.certainty = o.onboard.reconstruction;
+  const ReconstructionOptions ro = onboard::reconstruction_options(o.onboard);
   for (const auto& m : o.messages) {
     Keyframe kf = decode_keyframe(m.bytes);
     kf.id = team::team_keyframe_id(7, kf.id);
@@ -364,10 +361,7 @@ TEST(OnboardMerge, PeersKeyframesBeyondTheLocalGridEnterTheFrontierMemory) {
   // Exactly what folding, keyframe by keyframe, the reconstruction of its reach from the keyframes
   // merged so far gives; every known coarse cell within reach of some keyframe.
   GmmMap peer_map(o.onboard.map, o.onboard.sensor);
-  ReconstructionOptions ro;
-  ro.seed = o.onboard.seed;
-  ro.sample_ratio = o.onboard.resample_ratio;
-  ro.certainty = o.onboard.reconstruction;
+  const ReconstructionOptions ro = onboard::reconstruction_options(o.onboard);
   const Eigen::Vector3f reach = Eigen::Vector3f::Constant(o.onboard.sensor.r_max() + o.onboard.grid.resolution_m);
   planner::FrontierMemory folded(memory.config());  // the planner's margins
   std::vector<Eigen::Vector3f> origins;

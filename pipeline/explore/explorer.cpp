@@ -537,7 +537,7 @@ struct Explorer::State {
     else
       map_sensed(sensed);
     if (hooks.tick && !hooks.tick(t, trajectory.at(t - trajectory_t0), robot)) done = true;
-    if (t + 1e-9 >= next_plan_t) {
+    if (plan_due) {
       plan();
       next_plan_t += cfg.onboard.planner.primitives.replan_period_s;
       check_stuck();

@@ -77,6 +77,13 @@ void fill_from_sparse(LocalGrid& local, const SparseLogOddsGrid& global, const s
   }
 }
 
+mapping::MappingConfig seeded(mapping::MappingConfig m, std::uint64_t seed) {
+  m.em.seed = seed;
+  return m;
+}
+
+}  // namespace
+
 ReconstructionOptions reconstruction_options(const OnboardConfig& c) {
   ReconstructionOptions o;
   o.seed = c.seed;
@@ -84,13 +91,6 @@ ReconstructionOptions reconstruction_options(const OnboardConfig& c) {
   o.certainty = c.reconstruction;
   return o;
 }
-
-mapping::MappingConfig seeded(mapping::MappingConfig m, std::uint64_t seed) {
-  m.em.seed = seed;
-  return m;
-}
-
-}  // namespace
 
 Onboard::Onboard(rt::Runtime& runtime, OnboardConfig config, const Eigen::Vector3d& home)
     : runtime_(runtime),

@@ -88,6 +88,9 @@ struct OnboardConfig {
   void validate() const;
 };
 
+/// The resampling options every reconstruction of the module uses (seed, sample ratio, certainty).
+ReconstructionOptions reconstruction_options(const OnboardConfig& config);
+
 /// One message the robot transmits: a keyframe (MCG) or a changeset (OG), encoded (pipeline/map/link.h).
 struct OutboxMessage {
   link::MessageKind kind = link::MessageKind::Keyframe;

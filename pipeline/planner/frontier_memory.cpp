@@ -456,10 +456,18 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
   // The 26 neighbours with their edge lengths, z-, y-, then x-major (the start cells' order).
   const double res = spec_.resolution_m;
   const double step_length[4] = {0.0, res, res * std::sqrt(2.0), res * std::sqrt(3.0)};
+  // Per step: its length (double, and the float the search adds), its offset in a block's cells
+  // and in the region's linear index (a passable cell lies inside the region, so the offset gives
+  // its linear index exactly).
   struct Step {
     int dx, dy, dz;
     double length;
+    float length_f;
+    int cell_offset;
+    std::int64_t linear_offset;
   };
+  const auto row = static_cast<std::int64_t>(spec_.dims.x());
+  const std::int64_t layer = row * static_cast<std::int64_t>(spec_.dims.y());
   std::array<Step, 26> steps{};
   {
     std::size_t k = 0;
@@ -468,7 +476,8 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
         for (int dx = -1; dx <= 1; ++dx) {
           const int order = std::abs(dx) + std::abs(dy) + std::abs(dz);
           if (order == 0) continue;
-          steps[k++] = {dx, dy, dz, step_length[order]};
+          steps[k++] = {dx, dy, dz, step_length[order], static_cast<float>(step_length[order]), local_index(dx, dy, dz),
+                        dx + row * dy + layer * dz};
         }
   }
   auto cell = [&](const Ref& r) -> Block& { return blocks_.block(r.block); };
@@ -539,24 +548,12 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
     const Eigen::Vector3i c = coords(f);
     queue.push(lower_bound(c), linear(c), Entry{0.0f, f});
   }
-  // Per step: its float length, its offset in a block's cells and in the region's linear index (a
-  // passable cell lies inside the region, so the offset gives its linear index exactly).
-  std::array<float, 26> step_len{};
-  std::array<int, 26> cell_offset{};
-  std::array<std::int64_t, 26> linear_offset{};
-  const auto row = static_cast<std::int64_t>(spec_.dims.x());
-  const std::int64_t layer = row * static_cast<std::int64_t>(spec_.dims.y());
-  for (std::size_t k = 0; k < steps.size(); ++k) {
-    step_len[k] = static_cast<float>(steps[k].length);
-    cell_offset[k] = local_index(steps[k].dx, steps[k].dy, steps[k].dz);
-    linear_offset[k] = steps[k].dx + row * steps[k].dy + layer * steps[k].dz;
-  }
   if (unstored_source != nullptr) {  // a source in unobserved space: its neighbours, as its pop would
     const Eigen::Vector3i& c = *unstored_source;
-    for (std::size_t k = 0; k < steps.size(); ++k) {
-      const Eigen::Vector3i n = c + Eigen::Vector3i(steps[k].dx, steps[k].dy, steps[k].dz);
+    for (const Step& st : steps) {
+      const Eigen::Vector3i n = c + Eigen::Vector3i(st.dx, st.dy, st.dz);
       const Ref j = find(n);
-      if (j.valid()) relax(j, n, linear(n), 0.0f, step_len[k], 0);
+      if (j.valid()) relax(j, n, linear(n), 0.0f, st.length_f, 0);
     }
   }
   std::size_t unsettled = targets.size();
@@ -576,11 +573,10 @@ std::vector<float> FrontierMemory::distance_from(const std::vector<Ref>& sources
     const int lx = l & m, ly = (l >> kBlockEdgeLog2) & m, lz = l >> (2 * kBlockEdgeLog2);
     // Away from the block's faces all 26 neighbours are in the same block.
     const bool interior = lx > 0 && lx < m && ly > 0 && ly < m && lz > 0 && lz < m;
-    for (std::size_t k = 0; k < steps.size(); ++k) {
-      const Step& s = steps[k];
-      const Ref j = interior ? Ref{top.ref.block, static_cast<std::uint32_t>(l + cell_offset[k])} : step(top.ref, s.dx, s.dy, s.dz);
-      relax(j, c + Eigen::Vector3i(s.dx, s.dy, s.dz), item.tie + static_cast<std::uint64_t>(linear_offset[k]), top.d, step_len[k],
-            source);
+    for (const Step& st : steps) {
+      const Ref j = interior ? Ref{top.ref.block, static_cast<std::uint32_t>(l + st.cell_offset)} : step(top.ref, st.dx, st.dy, st.dz);
+      relax(j, c + Eigen::Vector3i(st.dx, st.dy, st.dz), item.tie + static_cast<std::uint64_t>(st.linear_offset), top.d,
+            st.length_f, source);
     }
   }
   for (const Ref& t : targets) cell(t).flags[t.cell] = static_cast<std::uint8_t>(cell(t).flags[t.cell] & ~kTarget);
