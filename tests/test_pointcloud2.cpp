@@ -138,6 +138,15 @@ TEST(PointCloud2, EmptyCloudDecodesToNoPoints) {
   EXPECT_EQ(io::decode_pointcloud2(c, "test").points.cols(), 0);
 }
 
+TEST(PointCloud2, BillionsOfEmptyRowsDecodeToNoPointsWithoutWalkingThem) {
+  // The fuzzer's timeout: width 0, height 2^32 - 1, row_step 0 is a valid empty layout.
+  PointCloud2 c = encode({}, Layout{});
+  c.width = 0;
+  c.height = 0xFFFFFFFFu;
+  c.row_step = 0;
+  EXPECT_EQ(io::decode_pointcloud2(c, "test").points.cols(), 0);
+}
+
 /// The decoder's error message for a cloud, or "" if it decodes.
 std::string error_of(const PointCloud2& c) {
   try {

@@ -90,8 +90,10 @@ DecodedCloud decode_pointcloud2(const PointCloud2& c, const std::string& name) {
   check_count(static_cast<std::size_t>(n), c.data.size(), std::max<std::size_t>(1, c.point_step), input_limits().max_points,
               "max_points", name, "points");
 
-  const bool swap = c.is_bigendian != (std::endian::native == std::endian::big);
   DecodedCloud out;
+  // No points (width or height 0): nothing to read, and a height of 4e9 empty rows must not be walked.
+  if (n == 0) return out;
+  const bool swap = c.is_bigendian != (std::endian::native == std::endian::big);
   out.points.resize(3, static_cast<Eigen::Index>(n));
   Eigen::Index k = 0;
   for (std::uint32_t r = 0; r < c.height; ++r) {
