@@ -29,7 +29,15 @@ namespace gmmx::fallback {
 
 namespace {
 
-constexpr std::size_t kRayGrain = 512;  // rays per task: a few microseconds of work, amortises scheduling
+constexpr std::size_t kRayGrain = 512;
+
+/// Free rays that stop at occupied cells (raytrace_mark_samples with a barrier): barrier and target
+/// are masks in the marks' layout; a cell is a barrier where its occupied bit is set and a target
+/// where either bit is (target nullptr: every cell).
+struct RayStop {
+  const std::uint32_t* barrier = nullptr;
+  const std::uint32_t* target = nullptr;
+};  // rays per task: a few microseconds of work, amortises scheduling
 
 // Ray-parallel form of gmmx_rt_trace_box: kLanes rays at a time, one per vector lane, with the very
 // same float operations in the same order (so the same cells; test_raytrace checks bitwise parity
@@ -203,10 +211,32 @@ void mark_walk(const Walk& w, const std::uint32_t* path, std::uint32_t* mask) {
   }
 }
 
+/// mark_walk for rays that stop (RayStop): each lane's free marks in order up to the first barrier
+/// cell that the ray would mark free; an occupied sample's end cell is marked occupied all the same.
+/// Only cells of the target boxes are marked.
+void mark_walk_stopping(const Walk& w, const std::uint32_t* path, std::uint32_t* mask, const RayStop& stop) {
+  const auto mark = [&](std::uint32_t wi, std::uint32_t bits) {
+    if (stop.target == nullptr || (stop.target[wi] & bits) != 0u) mask[wi] |= bits;
+  };
+  for (int l = 0; l < kLanes; ++l) {
+    const int n = w.steps[l];
+    for (int k = 0; k <= n; ++k) {
+      const std::uint32_t* word = path + static_cast<std::size_t>(2 * k) * kLanes;
+      const std::uint32_t wi = word[l], bits = word[kLanes + l];
+      if (stop.barrier[wi] & ((bits & 0x55555555u) << 1)) {  // a free bit shifted onto the occupied bit
+        const std::uint32_t* last = path + static_cast<std::size_t>(2 * n) * kLanes;
+        if (last[kLanes + l] & 0xAAAAAAAAu) mark(last[l], last[kLanes + l]);
+        break;
+      }
+      mark(wi, bits);
+    }
+  }
+}
+
 /// Two lane groups against one box, their walks interleaved: each step's select chain is a few
 /// cycles of latency, and two independent chains fill them. path: 2 * max_path(boxes) * kLanes.
 void trace_pair(const LaneRays& a, const LaneRays& b, const rt::CellBox& box, int nx, int ny, std::uint32_t* path,
-                std::size_t path_cells, std::uint32_t* mask) {
+                std::size_t path_cells, std::uint32_t* mask, const RayStop* stop) {
   Walk wa, wb;
   const bool ha = start_walk(a, box, nx, ny, wa), hb = start_walk(b, box, nx, ny, wb);
   std::uint32_t* pa = path;
@@ -221,11 +251,11 @@ void trace_pair(const LaneRays& a, const LaneRays& b, const rt::CellBox& box, in
   for (int kb = k; kb < wb.max_steps; ++kb) step_walk(wb, kb, pb);
   if (ha) {
     store_cells(wa, wa.max_steps, pa);
-    mark_walk(wa, pa, mask);
+    stop ? mark_walk_stopping(wa, pa, mask, *stop) : mark_walk(wa, pa, mask);
   }
   if (hb) {
     store_cells(wb, wb.max_steps, pb);
-    mark_walk(wb, pb, mask);
+    stop ? mark_walk_stopping(wb, pb, mask, *stop) : mark_walk(wb, pb, mask);
   }
 }
 
@@ -244,8 +274,9 @@ std::size_t max_path(std::span<const rt::CellBox> boxes) {
 /// not compacted to the rays that meet a box: the walks of rays that miss cost less than the copy.
 class LaneTracer {
  public:
-  LaneTracer(const rt::RayGrid& grid, std::span<const rt::CellBox> boxes, float max_range_m, std::uint32_t* mask)
-      : boxes_(boxes), mask_(mask), max_range_(max_range_m), inv_res_(1.0f / grid.resolution_m),
+  LaneTracer(const rt::RayGrid& grid, std::span<const rt::CellBox> boxes, float max_range_m, std::uint32_t* mask,
+             const RayStop* stop = nullptr)
+      : boxes_(boxes), mask_(mask), stop_(stop), max_range_(max_range_m), inv_res_(1.0f / grid.resolution_m),
         gx_(grid.origin_m.x()), gy_(grid.origin_m.y()), gz_(grid.origin_m.z()), nx_(grid.dims.x()), ny_(grid.dims.y()),
         path_cells_(2 * (max_path(boxes) + 1) * kLanes), path_(2 * path_cells_) {}
 
@@ -312,13 +343,14 @@ class LaneTracer {
       std::memcpy(&r[g].end_occupied, occ_ + base, sizeof(VI));
       std::memcpy(&r[g].valid, valid, sizeof(VI));
     }
-    for (const rt::CellBox& b : boxes_) trace_pair(r[0], r[1], b, nx_, ny_, path_.data(), path_cells_, mask_);
+    for (const rt::CellBox& b : boxes_) trace_pair(r[0], r[1], b, nx_, ny_, path_.data(), path_cells_, mask_, stop_);
     used_ = 0;
   }
 
  private:
   std::span<const rt::CellBox> boxes_;
   std::uint32_t* mask_;
+  const RayStop* stop_;
   float max_range_, inv_res_, gx_, gy_, gz_;
   int nx_, ny_;
   std::size_t path_cells_;
@@ -380,17 +412,20 @@ void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> gro
   });
 }
 
-void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
-                           float max_range_m, std::vector<std::uint32_t>& marks) {
+namespace {
+
+/// Pass 1: each task draws its components' samples in chunks that stay in L1 and traces them at once
+/// (stop: the rays' barrier and target, boxes then the whole grid).
+void mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+                  float max_range_m, const RayStop* stop, std::vector<std::uint32_t>& marks) {
   const std::size_t words = rt::mark_word_count(grid);
   const std::size_t components = rays.samples.component_count();
   marks.assign(words, 0u);
   if (rays.samples.sample_count() == 0 || boxes.empty()) return;
-  // Tasks over components; each draws its samples in chunks that stay in L1 and traces them at once.
   constexpr std::uint32_t kChunk = 256;
   const std::size_t grain = std::max<std::size_t>(1, components * kRayGrain / std::max<std::size_t>(1, rays.samples.sample_count()));
   mark_parallel(components, grain, words, marks, [&](std::size_t begin, std::size_t end, std::uint32_t* mask) {
-    LaneTracer tracer(grid, boxes, max_range_m, mask);
+    LaneTracer tracer(grid, boxes, max_range_m, mask, stop);
     float points[3 * kChunk];
     for (std::size_t m = begin; m < end; ++m) {
       const float* o = rays.origins_m.data() + 3 * std::size_t{rays.origin_of[m]};
@@ -404,6 +439,65 @@ void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, 
     }
     tracer.flush();
   });
+}
+
+/// Occupied bits of the cells (anywhere in the grid) where occupied samples end, ORed into barrier:
+/// the end points as gmmx_rt_prepare computes them, so exactly the cells the trace marks occupied.
+void mark_occupied_ends(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+                        std::vector<std::uint32_t>& barrier) {
+  const std::size_t words = rt::mark_word_count(grid);
+  const std::size_t components = rays.samples.component_count();
+  std::vector<std::uint32_t> ends(words, 0u);
+  constexpr std::uint32_t kChunk = 256;
+  const std::size_t grain = std::max<std::size_t>(1, components * kRayGrain / std::max<std::size_t>(1, rays.samples.sample_count()));
+  const float inv = 1.0f / grid.resolution_m;
+  const float gx = grid.origin_m.x(), gy = grid.origin_m.y(), gz = grid.origin_m.z();
+  const int nx = grid.dims.x(), ny = grid.dims.y(), nz = grid.dims.z();
+  mark_parallel(components, grain, words, ends, [&](std::size_t begin, std::size_t end, std::uint32_t* mask) {
+    float points[3 * kChunk];
+    for (std::size_t m = begin; m < end; ++m) {
+      if (rays.occupied_of[m] == 0) continue;
+      const float* o = rays.origins_m.data() + 3 * std::size_t{rays.origin_of[m]};
+      const std::uint32_t count = rays.samples.offsets[m + 1] - rays.samples.offsets[m];
+      for (std::uint32_t j0 = 0; j0 < count; j0 += kChunk) {
+        const std::uint32_t j1 = std::min(count, j0 + kChunk);
+        sample_component_range(rays.samples, m, j0, j1, points);
+        for (std::uint32_t j = 0; j < j1 - j0; ++j) {
+          float sv[3], ev[3];
+          int occ = 0;
+          gmmx_rt_prepare(o[0], o[1], o[2], points[3 * j], points[3 * j + 1], points[3 * j + 2], 1, max_range_m, gx, gy,
+                          gz, inv, sv, ev, &occ);
+          const int cx = gmmx_rt_floor_to_int(ev[0]), cy = gmmx_rt_floor_to_int(ev[1]), cz = gmmx_rt_floor_to_int(ev[2]);
+          if (!occ || cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) continue;
+          const std::uint32_t lin = static_cast<std::uint32_t>(cx + nx * (cy + ny * cz));
+          mask[lin >> 4] |= GMMX_RT_MARK_OCCUPIED << (2u * (lin & 15u));
+        }
+      }
+    }
+  });
+  for (std::size_t w = 0; w < words; ++w) barrier[w] |= ends[w];
+}
+
+}  // namespace
+
+void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+                           float max_range_m, std::vector<std::uint32_t>& marks) {
+  mark_samples(rays, grid, boxes, max_range_m, nullptr, marks);
+}
+
+void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+                                    std::vector<std::uint32_t> barrier, std::span<const std::uint32_t> target,
+                                    std::vector<std::uint32_t>& marks) {
+  const std::size_t words = rt::mark_word_count(grid);
+  if (rays.samples.sample_count() == 0) {
+    marks.assign(words, 0u);
+    return;
+  }
+  barrier.resize(words, 0u);
+  mark_occupied_ends(rays, grid, max_range_m, barrier);
+  const rt::CellBox all{Eigen::Vector3i::Zero(), grid.dims};
+  const RayStop stop{barrier.data(), target.empty() ? nullptr : target.data()};
+  mark_samples(rays, grid, std::span<const rt::CellBox>(&all, 1), max_range_m, &stop, marks);
 }
 
 rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,

@@ -23,6 +23,15 @@ void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> gro
 void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
                            float max_range_m, std::vector<std::uint32_t>& marks);
 
+/// raytrace_mark_samples with stopping walks (RaytraceOptions::free_stops_at_occupied): every ray is
+/// walked from its origin through the whole grid and marks cells free up to the first one that is
+/// occupied in `barrier` (a mask in the marks' layout: the grid's occupied cells, to which the cells
+/// where the batch's occupied samples end are added); an occupied sample marks its end cell occupied
+/// all the same. Only cells that `target` has a bit for are marked (empty: every cell).
+void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+                                    std::vector<std::uint32_t> barrier, std::span<const std::uint32_t> target,
+                                    std::vector<std::uint32_t>& marks);
+
 /// Applies marks to the arrays and returns (cells free, cells occupied).
 rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
                                  const rt::LogOddsParams& params);

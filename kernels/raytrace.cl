@@ -15,26 +15,29 @@
   } while (0)
 #include "kernels/raytrace.h"
 
-/* One work-item per ray. origin_mode 0: group_begin has group_count + 1 ascending offsets and ray i
- * belongs to the group g with group_begin[g] <= i < group_begin[g + 1]; 1: one origin per ray. boxes:
- * box_count x 6 ints (lo xyz, hi xyz). */
+/* The origin group of ray i. origin_mode 0: group_begin has group_count + 1 ascending offsets and
+ * ray i belongs to the group g with group_begin[g] <= i < group_begin[g + 1]; 1: one origin per ray. */
+uint gmmx_rt_group_of(uint i, __global const uint* group_begin, uint group_count, uint origin_mode) {
+  if (origin_mode != 0u) return i;
+  uint lo = 0u, hi = group_count;
+  while (hi - lo > 1u) {
+    const uint mid = (lo + hi) >> 1;
+    if (group_begin[mid] <= i) lo = mid; else hi = mid;
+  }
+  return lo;
+}
+
+/* One work-item per ray. boxes: box_count x 6 ints (lo xyz, hi xyz). stop_mode, barrier, target:
+ * step 5 of kernels/raytrace.h (0: unused, any one-word buffers). */
 __kernel void raytrace_mark(__global const float* origins, __global const float* endpoints,
                             __global const uchar* occupied, __global const uint* group_begin, uint group_count,
                             uint origin_mode, uint ray_count, __global const int* boxes, uint box_count,
                             float gx, float gy, float gz, float inv_res, float max_range, int nx, int ny,
-                            __global uint* mask) {
+                            __global uint* mask, int stop_mode, __global const uint* barrier,
+                            __global const uint* target) {
   const uint i = (uint)get_global_id(0);
   if (i >= ray_count) return;
-  uint g = i;
-  if (origin_mode == 0u) {
-    /* Largest g with group_begin[g] <= i. */
-    uint lo = 0u, hi = group_count;
-    while (hi - lo > 1u) {
-      const uint mid = (lo + hi) >> 1;
-      if (group_begin[mid] <= i) lo = mid; else hi = mid;
-    }
-    g = lo;
-  }
+  const uint g = gmmx_rt_group_of(i, group_begin, group_count, origin_mode);
   float s[3], e[3];
   int occ;
   gmmx_rt_prepare(origins[3 * g], origins[3 * g + 1], origins[3 * g + 2], endpoints[3 * i], endpoints[3 * i + 1],
@@ -42,6 +45,25 @@ __kernel void raytrace_mark(__global const float* origins, __global const float*
   for (uint b = 0; b < box_count; ++b) {
     __global const int* bx = boxes + 6 * b;
     gmmx_rt_trace_box(s[0], s[1], s[2], e[0], e[1], e[2], occ, bx[0], bx[1], bx[2], bx[3], bx[4], bx[5], nx, ny,
-                      mask);
+                      mask, stop_mode, barrier, target);
   }
+}
+
+/* The occupied bit of the cell each occupied ray ends in (within max_range, inside the nx x ny x nz
+ * grid), ORed into barrier: the stopping walk's surfaces (step 5 of kernels/raytrace.h). */
+__kernel void raytrace_mark_ends(__global const float* origins, __global const float* endpoints,
+                                 __global const uchar* occupied, __global const uint* group_begin, uint group_count,
+                                 uint origin_mode, uint ray_count, float gx, float gy, float gz, float inv_res,
+                                 float max_range, int nx, int ny, int nz, __global uint* barrier) {
+  const uint i = (uint)get_global_id(0);
+  if (i >= ray_count || occupied[i] == 0) return;
+  const uint g = gmmx_rt_group_of(i, group_begin, group_count, origin_mode);
+  float s[3], e[3];
+  int occ;
+  gmmx_rt_prepare(origins[3 * g], origins[3 * g + 1], origins[3 * g + 2], endpoints[3 * i], endpoints[3 * i + 1],
+                  endpoints[3 * i + 2], 1, max_range, gx, gy, gz, inv_res, s, e, &occ);
+  const int cx = gmmx_rt_floor_to_int(e[0]), cy = gmmx_rt_floor_to_int(e[1]), cz = gmmx_rt_floor_to_int(e[2]);
+  if (!occ || cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) return;
+  const uint lin = (uint)(cx + nx * (cy + ny * cz));
+  GMMX_RT_MARK(barrier, lin >> 4, GMMX_RT_MARK_OCCUPIED << (2u * (lin & 15u)));
 }

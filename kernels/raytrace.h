@@ -15,7 +15,11 @@
  *     corners (ties step the lower axis first, giving a 6-connected path) and zero-length rays (one
  *     cell) without special cases;
  *  4. every visited cell is marked free, except that the last cell is marked occupied when the ray
- *     is an occupied sample and floor(e) lies in the box (then c1 == floor(e)).
+ *     is an occupied sample and floor(e) lies in the box (then c1 == floor(e));
+ *  5. stopping rays (stop_mode 1 or 2, RaytraceOptions::free_stops_at_occupied): free marks end before
+ *     the first cell the walk would mark free whose occupied bit is set in `barrier` (a mask in the
+ *     marks' layout); an occupied sample still marks its end cell occupied. With stop_mode 2 only
+ *     cells that `target` has a bit for are marked.
  *
  * The caller defines GMMX_RT_MARK(mask, word, bits) before including this header: an atomic OR on
  * the device, a plain OR into a per-thread mask on the CPU. Marks pack 16 cells per 32-bit word,
@@ -79,11 +83,21 @@ GMMX_FN int gmmx_rt_floor_to_int(float v) {
   return (int)f;
 }
 
+/* Whether a stopping walk (step 5) ends before cell lin, and whether it marks it. */
+GMMX_FN int gmmx_rt_is_barrier(GMMX_GLOBAL const gmmx_u32* barrier, int lin) {
+  return (int)((barrier[(gmmx_u32)lin >> 4] >> (2u * ((gmmx_u32)lin & 15u))) & GMMX_RT_MARK_OCCUPIED);
+}
+GMMX_FN int gmmx_rt_is_target(int stop_mode, GMMX_GLOBAL const gmmx_u32* target, int lin) {
+  return stop_mode != 2 || ((target[(gmmx_u32)lin >> 4] >> (2u * ((gmmx_u32)lin & 15u))) & 3u) != 0u;
+}
+
 /* Traces one segment (cell units) clipped to one box [lo, hi) of a grid with nx * ny cells per
- * z-slice. end_occupied: the ray is an occupied sample. Returns the number of cells visited. */
+ * z-slice. end_occupied: the ray is an occupied sample. stop_mode 0: the plain walk; 1, 2: step 5.
+ * Returns the number of cells visited. */
 GMMX_FN int gmmx_rt_trace_box(float sx, float sy, float sz, float ex, float ey, float ez, int end_occupied,
                               int lox, int loy, int loz, int hix, int hiy, int hiz, int nx, int ny,
-                              GMMX_GLOBAL gmmx_u32* mask) {
+                              GMMX_GLOBAL gmmx_u32* mask, int stop_mode, GMMX_GLOBAL const gmmx_u32* barrier,
+                              GMMX_GLOBAL const gmmx_u32* target) {
   if (hix <= lox || hiy <= loy || hiz <= loz) return 0;
   const float dx = ex - sx, dy = ey - sy, dz = ez - sz;
   float t0 = 0.0f, t1 = 1.0f;
@@ -148,7 +162,20 @@ GMMX_FN int gmmx_rt_trace_box(float sx, float sy, float sz, float ex, float ey, 
   gmmx_u32 word = (gmmx_u32)lin >> 4;
   gmmx_u32 bits = 0u;
   for (int k = 0; k < steps; ++k) {
-    bits |= GMMX_RT_MARK_FREE << (2u * ((gmmx_u32)lin & 15u));
+    if (stop_mode != 0) {
+      if (gmmx_rt_is_barrier(barrier, lin)) {
+        if (bits != 0u) GMMX_RT_MARK(mask, word, bits);
+        if (last_occupied) {
+          const int end = ux + nx * (uy + ny * uz);
+          if (gmmx_rt_is_target(stop_mode, target, end))
+            GMMX_RT_MARK(mask, (gmmx_u32)end >> 4, GMMX_RT_MARK_OCCUPIED << (2u * ((gmmx_u32)end & 15u)));
+        }
+        return k;
+      }
+      if (gmmx_rt_is_target(stop_mode, target, lin)) bits |= GMMX_RT_MARK_FREE << (2u * ((gmmx_u32)lin & 15u));
+    } else {
+      bits |= GMMX_RT_MARK_FREE << (2u * ((gmmx_u32)lin & 15u));
+    }
     /* Smallest next crossing, ties to the lower axis. Branches, not an arithmetic select: a select
      * puts compare -> convert -> multiply -> add on the loop-carried chain; branches are speculated. */
     const int ax = (tnx <= tny && tnx <= tnz) ? 0 : (tny <= tnz ? 1 : 2);
@@ -162,10 +189,14 @@ GMMX_FN int gmmx_rt_trace_box(float sx, float sy, float sz, float ex, float ey, 
     tnz = ax == 2 ? (rz > 0 ? tnz + tdz : GMMX_RT_T_DONE) : tnz;
     const gmmx_u32 w = (gmmx_u32)lin >> 4;
     if (w != word) {
-      GMMX_RT_MARK(mask, word, bits);
+      if (bits != 0u) GMMX_RT_MARK(mask, word, bits);
       word = w;
       bits = 0u;
     }
+  }
+  if (stop_mode != 0 && ((!last_occupied && gmmx_rt_is_barrier(barrier, lin)) || !gmmx_rt_is_target(stop_mode, target, lin))) {
+    if (bits != 0u) GMMX_RT_MARK(mask, word, bits);
+    return steps;
   }
   bits |= (last_occupied ? GMMX_RT_MARK_OCCUPIED : GMMX_RT_MARK_FREE) << (2u * ((gmmx_u32)lin & 15u));
   GMMX_RT_MARK(mask, word, bits);

@@ -19,6 +19,10 @@ void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uin
 /// Pass 1 for rays made of GMM samples, the samples drawn into a device buffer that the trace reads.
 void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, std::span<const CellBox> boxes,
                          float max_range_m, std::vector<std::uint32_t>& marks);
+/// The same with stopping walks (fallback::raytrace_mark_samples_stopping's contract).
+void raytrace_samples_stopping_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, float max_range_m,
+                                  const std::vector<std::uint32_t>& barrier, std::span<const std::uint32_t> target,
+                                  std::vector<std::uint32_t>& marks);
 
 LogOddsParams LogOddsParams::from_probabilities(double p_hit, double p_miss, double p_clamp_min, double p_clamp_max) {
   const bool ok = std::isfinite(p_hit) && std::isfinite(p_miss) && std::isfinite(p_clamp_min) &&
@@ -119,6 +123,30 @@ void validate_insert(const RayGrid& grid, RayGridArrays arrays, const LogOddsPar
       !std::isfinite(params.hit) || !std::isfinite(params.miss)) {
     throw std::invalid_argument("raytrace_insert: log-odds clamps must satisfy clamp_min <= 0 <= clamp_max, finite increments");
   }
+}
+
+/// Both bits of every cell in the boxes, in the marks' layout; empty when one box is the whole grid.
+std::vector<std::uint32_t> target_mask(const RayGrid& grid, std::span<const CellBox> boxes) {
+  if (boxes.size() == 1 && boxes[0].lo == Eigen::Vector3i::Zero() && boxes[0].hi == grid.dims) return {};
+  std::vector<std::uint32_t> target(mark_word_count(grid), 0u);
+  const int nx = grid.dims.x(), ny = grid.dims.y();
+  for (const CellBox& b : boxes)
+    for (int z = b.lo.z(); z < b.hi.z(); ++z)
+      for (int y = b.lo.y(); y < b.hi.y(); ++y)
+        for (int x = b.lo.x(); x < b.hi.x(); ++x) {
+          const auto lin = static_cast<std::uint32_t>(x + nx * (y + ny * z));
+          target[lin >> 4] |= 3u << (2u * (lin & 15u));
+        }
+  return target;
+}
+
+/// The grid's occupied cells (observed, log-odds > 0) as occupied bits in the marks' layout.
+std::vector<std::uint32_t> occupied_mask(const RayGrid& grid, const RayGridArrays& arrays) {
+  const std::size_t cells = grid.cell_count();
+  std::vector<std::uint32_t> mask(mark_word_count(grid), 0u);
+  for (std::size_t i = 0; i < cells; ++i)
+    if (arrays.observed[i] != 0 && arrays.log_odds[i] > 0.0f) mask[i >> 4] |= 2u << (2u * (i & 15u));
+  return mask;
 }
 
 Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options) {
@@ -229,14 +257,27 @@ RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, 
   shape.origins_m = rays.origins_m;
   validate_raytrace(shape, grid, options);
   const std::vector<CellBox> boxes = clipped_boxes(grid, options);
+  if (options.free_stops_at_occupied && boxes.empty()) {  // nothing to mark: the walks would be wasted
+    RaytraceStats none;
+    none.rays = n;
+    return none;
+  }
+  const std::vector<std::uint32_t> target = options.free_stops_at_occupied ? target_mask(grid, boxes) : std::vector<std::uint32_t>{};
   std::vector<std::uint32_t> marks_scratch;
   RaytraceStats stats = mark_and_apply(
       runtime, "raytrace_samples", grid, arrays, params, marks_scratch,
       [&](ClContext& ctx, std::vector<std::uint32_t>& marks) {
-        raytrace_samples_cl(ctx, rays, grid, boxes, options.max_range_m, marks);
+        if (options.free_stops_at_occupied)
+          raytrace_samples_stopping_cl(ctx, rays, grid, options.max_range_m, occupied_mask(grid, arrays), target, marks);
+        else
+          raytrace_samples_cl(ctx, rays, grid, boxes, options.max_range_m, marks);
       },
       [&](std::vector<std::uint32_t>& marks) {
-        fallback::raytrace_mark_samples(rays, grid, boxes, options.max_range_m, marks);
+        if (options.free_stops_at_occupied)
+          fallback::raytrace_mark_samples_stopping(rays, grid, options.max_range_m, occupied_mask(grid, arrays), target,
+                                                   marks);
+        else
+          fallback::raytrace_mark_samples(rays, grid, boxes, options.max_range_m, marks);
       });
   stats.rays = n;
   return stats;

@@ -40,6 +40,11 @@ struct RaytraceOptions {
   std::span<const CellBox> boxes;
   /// > 0: rays are cut at this length and become free samples (OctoMap's maxrange); <= 0: unlimited.
   float max_range_m = -1.0f;
+  /// raytrace_insert_samples only: a ray marks cells free only up to the first cell on its way from
+  /// the origin that is occupied in the grid (log-odds > 0) or that an occupied sample of the batch
+  /// ends in (an occupied sample still marks its end cell), so a reconstruction never clears space
+  /// behind its own surfaces (docs/map.md).
+  bool free_stops_at_occupied = false;
 };
 
 /// Throws std::invalid_argument on a malformed grid, batch or options (sizes, non-positive or

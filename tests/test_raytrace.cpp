@@ -3,8 +3,10 @@
 // the batch semantics (at most one update per voxel, occupied wins, free samples clear their end,
 // max range, clamping), bitwise parity across backends and thread counts, OctoMap as an outside
 // oracle, and input validation.
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <span>
 #include <vector>
 
 #include <Random123/philox.h>
@@ -358,30 +360,45 @@ TEST_P(Raytrace, BitwiseEqualAcrossBackendsAndThreadCounts) {
   EXPECT_GT(known, 50000u);
 }
 
+/// GMM components around a few sensor origins, as rt::SampleRays wants them: one call of
+/// add(mean, variance, samples, origin, occupied) per component.
+struct SampleScene {
+  std::vector<float> factors, origin_xyz;
+  std::vector<std::uint64_t> keys;
+  std::vector<std::uint32_t> offsets{0}, origin_of;
+  std::vector<std::uint8_t> occupied_of;
+  explicit SampleScene(std::span<const Eigen::Vector3f> origins) {
+    for (const auto& o : origins) origin_xyz.insert(origin_xyz.end(), {o.x(), o.y(), o.z()});
+  }
+  void add(const Eigen::Vector3f& mean, float variance, std::uint32_t samples, std::uint32_t origin, bool occupied) {
+    GaussianComponent c{};
+    c.set_mean(mean);
+    c.set_cov(Eigen::Matrix3f::Identity() * variance);
+    rt::append_sample_factors(c.mean, c.cov, factors);
+    const auto m = static_cast<std::uint32_t>(origin_of.size());
+    keys.push_back((std::uint64_t{m} << 32) | m);
+    offsets.push_back(offsets.back() + samples);
+    origin_of.push_back(origin);
+    occupied_of.push_back(occupied ? 1 : 0);
+  }
+  rt::SampleBatch batch(std::uint64_t seed) const { return rt::SampleBatch{factors, keys, offsets, seed}; }
+};
+
 TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
   // raytrace_insert_samples (CPU: drawn and traced in one pass) gives bitwise the grid of
   // gmm_sample into a buffer + raytrace_insert on the same backend (the CPU reference on 1 thread),
   // with and without boxes and a maximum range. (Sampling parity across backends: test_gmm_sample.)
   Philox rng(21);
   const Eigen::Vector3f origins[3] = {{0.1f, -0.2f, 0.05f}, {1.3f, 0.4f, -0.1f}, {-0.7f, 0.9f, 0.2f}};
-  std::vector<float> factors, origin_xyz;
-  std::vector<std::uint64_t> keys;
-  std::vector<std::uint32_t> offsets{0}, origin_of;
-  std::vector<std::uint8_t> occupied_of;
-  for (const auto& o : origins) origin_xyz.insert(origin_xyz.end(), {o.x(), o.y(), o.z()});
+  SampleScene scene(origins);
   for (std::uint32_t m = 0; m < 40; ++m) {
-    GaussianComponent c{};
     const Eigen::Vector3f d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.3f, 0.3f));
-    const std::uint32_t o = m % 3;
-    c.set_mean(origins[o] + rng.uniform(0.5f, 4.0f) * d.normalized());
-    c.set_cov(Eigen::Matrix3f::Identity() * rng.uniform(0.005f, 0.05f));
-    rt::append_sample_factors(c.mean, c.cov, factors);
-    keys.push_back((std::uint64_t{m} << 32) | m);
-    offsets.push_back(offsets.back() + 50 + 37 * (m % 5));  // uneven counts across lane groups
-    origin_of.push_back(o);
-    occupied_of.push_back(m % 4 != 0 ? 1 : 0);
+    const Eigen::Vector3f mean = origins[m % 3] + rng.uniform(0.5f, 4.0f) * d.normalized();
+    // Uneven counts across lane groups.
+    scene.add(mean, rng.uniform(0.005f, 0.05f), 50 + 37 * (m % 5), m % 3, m % 4 != 0);
   }
-  const rt::SampleBatch sb{factors, keys, offsets, 5};
+  const rt::SampleBatch sb = scene.batch(5);
+  const auto& [factors, origin_xyz, keys, offsets, origin_of, occupied_of] = scene;
   const std::array<rt::CellBox, 2> two = {rt::CellBox{{0, 0, 0}, {9, 20, 14}}, rt::CellBox{{9, 4, 3}, {24, 12, 9}}};
   rt::RuntimeOptions one;
   one.backend = rt::BackendChoice::Cpu;
@@ -434,6 +451,149 @@ TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
   EXPECT_THROW(rt::raytrace_insert_samples(runtime, rt::SampleRays{sb, origin_xyz, origin_of, short_occ}, g,
                                            {lo.data(), ob.data()}, params),
                std::invalid_argument);
+}
+
+/// Cells a ray visits through the whole grid, in order along it: the plain kernel's cells of that one
+/// ray (raytrace_mark), sorted by where the segment enters each cell (in double).
+std::vector<std::uint32_t> cells_along(rt::Runtime& runtime, const rt::RayGrid& g, const Eigen::Vector3f& o,
+                                       const Eigen::Vector3f& e) {
+  Rays one;
+  one.add_origin(o);
+  one.add(e, false);
+  std::vector<std::uint32_t> marks;
+  rt::raytrace_mark(runtime, one.batch(), g, {}, marks);
+  std::vector<std::pair<double, std::uint32_t>> cells;
+  const Eigen::Vector3d od = o.cast<double>(), d = (e - o).cast<double>();
+  for (std::uint32_t i = 0; i < g.cell_count(); ++i) {
+    if (((marks[i >> 4] >> (2 * (i & 15))) & 3u) == 0u) continue;
+    const Eigen::Vector3i c(static_cast<int>(i % g.dims.x()), static_cast<int>((i / g.dims.x()) % g.dims.y()),
+                            static_cast<int>(i / (g.dims.x() * g.dims.y())));
+    const Eigen::Vector3d lo = g.origin_m.cast<double>() + double(g.resolution_m) * c.cast<double>();
+    double t0 = 0.0;
+    for (int a = 0; a < 3; ++a) {
+      if (d[a] == 0.0) continue;
+      const double ta = (lo[a] - od[a]) / d[a], tb = (lo[a] + double(g.resolution_m) - od[a]) / d[a];
+      t0 = std::max(t0, std::min(ta, tb));
+    }
+    cells.emplace_back(t0, i);
+  }
+  std::sort(cells.begin(), cells.end());
+  std::vector<std::uint32_t> out;
+  for (const auto& [t, i] : cells) out.push_back(i);
+  return out;
+}
+
+TEST_P(Raytrace, StoppingSampleRaysMatchAWalkAlongEachRay) {
+  // free_stops_at_occupied: each ray, walked from its origin, marks cells free up to the first cell
+  // that the grid holds occupied or that an occupied sample of the batch ends in; an occupied
+  // sample's end cell is marked occupied all the same; only cells of the boxes are marked.
+  // Reference: every ray's cells in order (cells_along), the barrier and boxes applied by hand.
+  Philox rng(33);
+  const Eigen::Vector3f origins[2] = {{0.1f, -0.2f, 0.05f}, {1.3f, 0.4f, -0.1f}};
+  SampleScene scene(origins);
+  for (std::uint32_t m = 0; m < 24; ++m) {
+    const Eigen::Vector3f d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.3f, 0.3f));
+    // Occupied components near the origins (surfaces), free ones farther out, behind them.
+    const bool occ = m % 3 != 0;
+    const Eigen::Vector3f mean = origins[m % 2] + (occ ? rng.uniform(0.6f, 1.6f) : rng.uniform(1.8f, 3.0f)) * d.normalized();
+    scene.add(mean, rng.uniform(0.01f, 0.2f), 40 + 13 * (m % 4), m % 2, occ);
+  }
+  const rt::SampleBatch sb = scene.batch(9);
+  const auto& [factors, origin_xyz, keys, offsets, origin_of, occupied_of] = scene;
+  rt::RuntimeOptions one;
+  one.backend = rt::BackendChoice::Cpu;
+  one.threads = 1;
+  rt::Runtime cpu1(one);
+  rt::Runtime runtime(GetParam().options);
+  const rt::RayGrid g = test_grid();
+  const rt::LogOddsParams params;
+  std::vector<float> ends(3 * sb.sample_count());
+  rt::gmm_sample(cpu1, sb, ends);
+  const std::array<rt::CellBox, 2> two = {rt::CellBox{{0, 0, 0}, {9, 20, 14}}, rt::CellBox{{14, 4, 3}, {24, 12, 9}}};
+  for (int variant = 0; variant < 3; ++variant) {
+    rt::RaytraceOptions opt;
+    opt.free_stops_at_occupied = true;
+    if (variant >= 1) opt.boxes = two;
+    // The grid before: a slab of occupied cells (variant 2) that stops rays it lies across.
+    std::vector<float> lo(g.cell_count(), 0.0f);
+    std::vector<std::uint8_t> ob(g.cell_count(), 0);
+    if (variant == 2)
+      for (int z = 0; z < g.dims.z(); ++z)
+        for (int y = 0; y < g.dims.y(); ++y) {
+          const std::size_t i = static_cast<std::size_t>(15 + g.dims.x() * (y + g.dims.y() * z));
+          lo[i] = 1.0f;
+          ob[i] = 1;
+        }
+    std::vector<float> lo_ref = lo;
+    std::vector<std::uint8_t> ob_ref = ob;
+    // Reference marks.
+    auto in_boxes = [&](std::uint32_t i) {
+      if (opt.boxes.empty()) return true;
+      const Eigen::Vector3i c(static_cast<int>(i % g.dims.x()), static_cast<int>((i / g.dims.x()) % g.dims.y()),
+                              static_cast<int>(i / (g.dims.x() * g.dims.y())));
+      for (const auto& b : opt.boxes)
+        if ((c.array() >= b.lo.array()).all() && (c.array() < b.hi.array()).all()) return true;
+      return false;
+    };
+    std::vector<std::uint8_t> barrier(g.cell_count(), 0), marks(g.cell_count(), 0);
+    for (std::size_t i = 0; i < g.cell_count(); ++i) barrier[i] = ob[i] != 0 && lo[i] > 0.0f;
+    auto end_cell = [&](const Eigen::Vector3f& o, const Eigen::Vector3f& p) -> long {
+      // As the kernel computes it: (o + (p - o) - origin) / res, floored.
+      const Eigen::Vector3f d = p - o;
+      const float inv = 1.0f / g.resolution_m;
+      const Eigen::Vector3i k(static_cast<int>(std::floor((o.x() + d.x() - g.origin_m.x()) * inv)),
+                              static_cast<int>(std::floor((o.y() + d.y() - g.origin_m.y()) * inv)),
+                              static_cast<int>(std::floor((o.z() + d.z() - g.origin_m.z()) * inv)));
+      if ((k.array() < 0).any() || (k.array() >= g.dims.array()).any()) return -1;
+      return k.x() + g.dims.x() * (k.y() + g.dims.y() * k.z());
+    };
+    for (std::size_t m = 0; m < origin_of.size(); ++m) {
+      if (!occupied_of[m]) continue;
+      const Eigen::Vector3f o = origins[origin_of[m]];
+      for (std::uint32_t j = offsets[m]; j < offsets[m + 1]; ++j) {
+        const long c = end_cell(o, Eigen::Vector3f(ends[3 * j], ends[3 * j + 1], ends[3 * j + 2]));
+        if (c >= 0) barrier[static_cast<std::size_t>(c)] = 1;
+      }
+    }
+    std::size_t stopped = 0;
+    for (std::size_t m = 0; m < origin_of.size(); ++m) {
+      const Eigen::Vector3f o = origins[origin_of[m]];
+      for (std::uint32_t j = offsets[m]; j < offsets[m + 1]; ++j) {
+        const Eigen::Vector3f p(ends[3 * j], ends[3 * j + 1], ends[3 * j + 2]);
+        const long ec = occupied_of[m] ? end_cell(o, p) : -1;
+        const std::vector<std::uint32_t> cells = cells_along(cpu1, g, o, p);
+        for (std::uint32_t c : cells) {
+          const bool occupied_end = static_cast<long>(c) == ec;
+          if (!occupied_end && barrier[c]) {
+            ++stopped;
+            if (ec >= 0 && in_boxes(static_cast<std::uint32_t>(ec))) marks[static_cast<std::size_t>(ec)] |= 2;
+            break;
+          }
+          if (in_boxes(c)) marks[c] |= occupied_end ? 2 : 1;
+        }
+      }
+    }
+    reference::apply_marks(marks, lo_ref, ob_ref, params);
+    const rt::SampleRays rays{sb, origin_xyz, origin_of, occupied_of};
+    rt::raytrace_insert_samples(runtime, rays, g, {lo.data(), ob.data()}, params, opt);
+    EXPECT_GT(stopped, 200u) << "variant " << variant << ": the scene must stop rays";
+    EXPECT_EQ(ob, ob_ref) << "variant " << variant;
+    EXPECT_EQ(lo, lo_ref) << "variant " << variant;
+  }
+  // Without surfaces (only free components, an empty grid) the stopping walk marks what the plain one does.
+  std::vector<std::uint8_t> all_free(occupied_of.size(), 0);
+  const rt::SampleRays rays{sb, origin_xyz, origin_of, all_free};
+  for (int variant = 0; variant < 2; ++variant) {
+    rt::RaytraceOptions plain, stop;
+    if (variant == 1) plain.boxes = stop.boxes = two;
+    stop.free_stops_at_occupied = true;
+    std::vector<float> la(g.cell_count(), 0.0f), lb(g.cell_count(), 0.0f);
+    std::vector<std::uint8_t> oa(g.cell_count(), 0), obb(g.cell_count(), 0);
+    rt::raytrace_insert_samples(runtime, rays, g, {la.data(), oa.data()}, params, plain);
+    rt::raytrace_insert_samples(runtime, rays, g, {lb.data(), obb.data()}, params, stop);
+    EXPECT_EQ(oa, obb) << "variant " << variant;
+    EXPECT_EQ(la, lb) << "variant " << variant;
+  }
 }
 
 TEST_P(Raytrace, RejectsBadInput) {

@@ -15,6 +15,10 @@
 #include "pipeline/mapping/fit_scan.h"
 #include "pipeline/mapping/synthetic_scan.h"
 #include "pipeline/planner/planner.h"
+#include "pipeline/sim/lidar.h"
+#include "pipeline/sim/ray_caster.h"
+#include "pipeline/sim/reachable.h"
+#include "pipeline/sim/world.h"
 #include "runtime/csqmi.h"
 #include "runtime/runtime.h"
 #include "support/test_support.h"
@@ -178,6 +182,59 @@ TEST(Reconstruction, InsertKeyframeSamplesTheSupportAndIsDeterministic) {
   EXPECT_GE(occupied, 5);
   o.sample_ratio = -1.0;
   EXPECT_THROW(insert_keyframe(runtime, kf, g1, o), std::invalid_argument);
+}
+
+TEST(Reconstruction, FreeRaysStopAtTheSurfacesInsteadOfClearingTheRockBehindThem) {
+  // One VLP-16 scan in the procedural cave, fitted and rebuilt around the sensor. Traced to the
+  // sensor as the literal Sec. IV-B has it, samples from the components' tails beyond a wall (free
+  // components' metres away, occupied ones' centimetres deep) clear the wall's cells and the rock
+  // behind them; with free_rays_stop a ray marks free space only up to the first surface.
+  auto runtime = cpu_runtime();
+  const sim::World world = sim::load_world("cave");
+  const sim::StartPose& start = world.starts[0];
+  const Frame f = sim::Lidar().scan(sim::RayCaster(world.mesh), start.pose(), 0.0, 1);
+  const Keyframe kf = mapping::fit_scan(runtime, f, SensorModel{}, mapping::MappingConfig{}).keyframe(f, 1);
+  sim::ReachableQuery q;
+  q.start_m = start.position_m.cast<float>();
+  q.bounds = world.bounds;
+  const sim::Reachable reach = sim::compute_reachable(runtime, world.mesh, q);
+  struct Count {
+    int rock = 0, unreachable = 0, free = 0, occupied = 0;
+  };
+  auto count = [&](bool stop) {
+    const Eigen::Vector3f c = start.position_m.cast<float>();
+    LocalGrid g = LocalGrid::covering(Box{c - Eigen::Vector3f(6, 6, 3), c + Eigen::Vector3f(6, 6, 3)});
+    ReconstructionOptions o;
+    o.free_rays_stop = stop;
+    insert_keyframe(runtime, kf, g, o);
+    const GridView v = g.view();
+    Count n;
+    for (std::size_t i = 0; i < v.spec.cell_count(); ++i) {
+      const CellClass cls = v.classify(i);
+      n.occupied += cls == CellClass::Occupied;
+      if (cls != CellClass::Free) continue;
+      ++n.free;
+      // Rock: no reachable free lattice cell within one cell of this one.
+      const Eigen::Vector3i k = v.spec.cell_coords(i);
+      const Eigen::Vector3i key = (v.spec.center_of(k.x(), k.y(), k.z()) / q.resolution_m).array().floor().cast<int>();
+      n.unreachable += !reach.cells.contains(key);
+      bool near_free = false;
+      for (int dz = -1; dz <= 1 && !near_free; ++dz)
+        for (int dy = -1; dy <= 1 && !near_free; ++dy)
+          for (int dx = -1; dx <= 1 && !near_free; ++dx) near_free = reach.cells.contains(key + Eigen::Vector3i(dx, dy, dz));
+      n.rock += !near_free;
+    }
+    return n;
+  };
+  const Count literal = count(false), stopped = count(true);
+  std::printf("free cells in rock: %d literal, %d stopping; not reachable: %d / %d (of %d / %d free); occupied %d / %d\n",
+              literal.rock, stopped.rock, literal.unreachable, stopped.unreachable, literal.free, stopped.free,
+              literal.occupied, stopped.occupied);
+  ASSERT_GT(literal.rock, 40) << "the scene must show samples clearing the rock";  // measured 58 and 15
+  EXPECT_LT(stopped.rock, literal.rock / 3);
+  // The free space in the cave is kept, and every occupied cell.
+  EXPECT_GT(stopped.free - stopped.rock, 0.9 * (literal.free - literal.rock));
+  EXPECT_EQ(stopped.occupied, literal.occupied);
 }
 
 /// Real scan -> fit -> encode -> decode -> reconstruct, AUC against the raw-scan reference grid.

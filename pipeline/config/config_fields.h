@@ -108,7 +108,7 @@ GMMX_CONFIG_FIELDS(planner::PlannerConfig, v("objective", c.objective); v("primi
 GMMX_CONFIG_FIELDS(onboard::OnboardConfig, v("mode", c.mode); v("seed", c.seed); v("sensor", c.sensor);
                    v("mapping", c.mapping); v("map", c.map); v("grid", c.grid); v("planner", c.planner);
                    v("non_keyframes", c.non_keyframes); v("reconstruction", c.reconstruction);
-                   v("resample_ratio", c.resample_ratio); v("bounds", c.bounds);
+                   v("free_rays_stop", c.free_rays_stop); v("resample_ratio", c.resample_ratio); v("bounds", c.bounds);
                    v("complete_after_rounds", c.complete_after_rounds););
 GMMX_CONFIG_FIELDS(sim::LidarConfig, v("beams", c.beams); v("elevation_min_deg", c.elevation_min_deg);
                    v("elevation_max_deg", c.elevation_max_deg); v("azimuth_samples", c.azimuth_samples);

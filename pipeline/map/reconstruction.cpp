@@ -98,6 +98,7 @@ ReconstructionStats trace_sources(rt::Runtime& runtime, std::span<const TraceSou
   rt::RaytraceOptions ro;
   ro.boxes = boxes;
   ro.max_range_m = options.max_range_m;
+  ro.free_stops_at_occupied = options.free_rays_stop;
   rt::LogOddsParams params = grid.log_odds_params();
   if (options.certainty == ReconstructionCertainty::Clamped) {
     params.hit = params.clamp_max;

@@ -53,6 +53,12 @@ struct ReconstructionOptions {
   /// are plausible (supports are only capped per mixture, by the input policy) answers in bounded time.
   std::size_t max_samples = std::size_t{1} << 26;
   ReconstructionCertainty certainty = ReconstructionCertainty::Observation;
+  /// Rays mark cells free only up to the first cell on their way from the keyframe origin that is
+  /// occupied in the grid or that an occupied sample of the same call ends in (rt::RaytraceOptions::
+  /// free_stops_at_occupied; occupied samples still mark their end cells). Off: the literal
+  /// Sec. IV-B, where a sample drawn from a component's tail beyond a wall (an occupied one a few
+  /// centimetres deep, a free one metres away) clears the wall's cells and the rock behind them.
+  bool free_rays_stop = false;
 
   /// Throws std::invalid_argument on a negative or non-finite ratio or max_samples = 0.
   void validate() const;

@@ -89,6 +89,7 @@ ReconstructionOptions reconstruction_options(const OnboardConfig& c) {
   o.seed = c.seed;
   o.sample_ratio = c.resample_ratio;
   o.certainty = c.reconstruction;
+  o.free_rays_stop = c.free_rays_stop;
   return o;
 }
 

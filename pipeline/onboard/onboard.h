@@ -77,6 +77,9 @@ struct OnboardConfig {
   /// the literal Sec. IV-B). With Observation, space mapped and left reads as informative as
   /// unknown space to CSQMI when it re-enters the local grid (docs/map.md).
   ReconstructionCertainty reconstruction = ReconstructionCertainty::Clamped;
+  /// Free rays of a reconstruction end at the surfaces the grid and the map's occupied samples hold,
+  /// instead of passing through them (ReconstructionOptions::free_rays_stop, docs/map.md).
+  bool free_rays_stop = true;
   /// Exploration bounds (the geofence): frontiers lie inside, and with planner.keep_inside_bounds so
   /// do the paths. Must be finite and non-empty.
   Box bounds;
