@@ -29,15 +29,15 @@ namespace gmmx::fallback {
 
 namespace {
 
-constexpr std::size_t kRayGrain = 512;
+constexpr std::size_t kRayGrain = 512;  // rays per task: a few microseconds of work, amortises scheduling
 
-/// Free rays that stop at occupied cells (raytrace_mark_samples with a barrier): barrier and target
-/// are masks in the marks' layout; a cell is a barrier where its occupied bit is set and a target
-/// where either bit is (target nullptr: every cell).
+/// Stopping walks (raytrace_mark_samples_stopping): barrier and target are masks in the marks'
+/// layout; a cell is a barrier where its occupied bit is set and a target where either bit is
+/// (target nullptr: every cell).
 struct RayStop {
   const std::uint32_t* barrier = nullptr;
   const std::uint32_t* target = nullptr;
-};  // rays per task: a few microseconds of work, amortises scheduling
+};
 
 // Ray-parallel form of gmmx_rt_trace_box: kLanes rays at a time, one per vector lane, with the very
 // same float operations in the same order (so the same cells; test_raytrace checks bitwise parity

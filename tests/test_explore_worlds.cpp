@@ -5,6 +5,7 @@
 // the junction again; the clamped reconstruction does not.
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -83,10 +84,16 @@ double seconds_back_in_branch(const Track& r) {
 TEST(ExploreWorlds, McgDoesNotReenterAnExploredBranchWithClampedReconstructions) {
   const sim::World world = t_world();
   std::vector<double> back;
-  for (const auto certainty : {ReconstructionCertainty::Observation, ReconstructionCertainty::Clamped}) {
+  // The certainty alone (rays through surfaces, the literal Sec. IV-B), then the onboard default
+  // (clamped, rays stopping at surfaces).
+  const std::pair<ReconstructionCertainty, bool> cases[] = {
+      {ReconstructionCertainty::Observation, false}, {ReconstructionCertainty::Clamped, false},
+      {ReconstructionCertainty::Clamped, true}};
+  for (const auto& [certainty, stop] : cases) {
     explore::ExplorerConfig config;
     config.onboard.mode = onboard::MapMode::Mcg;
     config.onboard.reconstruction = certainty;
+    config.onboard.free_rays_stop = stop;
     // Out of the branch by t = 26 s, to the corridor's east end and back past the junction by 75 s
     // (the branch left the 20 m local grid and re-enters it rebuilt from GMMs).
     config.duration_s = 100.0;
@@ -99,6 +106,7 @@ TEST(ExploreWorlds, McgDoesNotReenterAnExploredBranchWithClampedReconstructions)
   }
   EXPECT_GT(back[0], 5.0) << "observation: the one-observation cells should draw it back (the cause reproduced)";
   EXPECT_LT(back[1], 1.0) << "clamped: it should not re-enter the branch";
+  EXPECT_LT(back[2], 1.0) << "clamped, rays stopping at surfaces: it should not re-enter the branch";
 }
 
 }  // namespace

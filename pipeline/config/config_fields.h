@@ -126,7 +126,8 @@ GMMX_CONFIG_FIELDS(explore::ExplorerConfig, v("onboard", c.onboard); v("duration
                    v("start_index", c.start_index); v("link_version", c.link_version); v("link_coding", c.link_coding);
                    v("link_novelty", c.link_novelty); v("link_rate_bps", c.link_rate_bps); v("link_quality", c.link_quality););
 GMMX_CONFIG_FIELDS(ReconstructionOptions, v("seed", c.seed); v("sample_ratio", c.sample_ratio);
-                   v("max_range_m", c.max_range_m); v("max_samples", c.max_samples); v("certainty", c.certainty););
+                   v("max_range_m", c.max_range_m); v("max_samples", c.max_samples); v("certainty", c.certainty);
+                   v("free_rays_stop", c.free_rays_stop););
 #undef GMMX_CONFIG_FIELDS
 
 /// The settings of `gmmx fit`: the sensor model (its r_max splits the scan) and the mapping stage.
