@@ -77,9 +77,10 @@ struct OnboardConfig {
   /// the literal Sec. IV-B). With Observation, space mapped and left reads as informative as
   /// unknown space to CSQMI when it re-enters the local grid (docs/map.md).
   ReconstructionCertainty reconstruction = ReconstructionCertainty::Clamped;
-  /// Free rays of a reconstruction end at the surfaces the grid and the map's occupied samples hold,
-  /// instead of passing through them (ReconstructionOptions::free_rays_stop, docs/map.md).
-  bool free_rays_stop = true;
+  /// Rays of a reconstruction mark free space only up to the surfaces the grid and the map's
+  /// occupied samples hold (ReconstructionOptions::free_rays_stop). Off by default: it removes most
+  /// frontiers inside the rock but can leave a narrow passage unflyable (docs/map.md).
+  bool free_rays_stop = false;
   /// Exploration bounds (the geofence): frontiers lie inside, and with planner.keep_inside_bounds so
   /// do the paths. Must be finite and non-empty.
   Box bounds;
