@@ -41,7 +41,7 @@ struct CaveGrid {
   std::vector<std::uint8_t> observed;
   CaveGrid() {
     spec.dims = {100, 100, 60};
-    spec.origin = {-10.0f, -10.0f, -6.0f};
+    spec.origin_m = {-10.0f, -10.0f, -6.0f};
     spec.resolution_m = 0.2f;
     const std::size_t n = spec.cell_count();
     log_odds.assign(n, 0.0f);
@@ -70,13 +70,7 @@ struct CaveGrid {
           log_odds[i] = occupied ? 3.511f : -2.0f;
         }
   }
-  GridView view() const {
-    GridView v;
-    v.spec = spec;
-    v.log_odds = log_odds.data();
-    v.observed = observed.data();
-    return v;
-  }
+  GridView view() const { return GridView{.spec = spec, .log_odds = log_odds.data(), .observed = observed.data()}; }
   std::vector<std::uint8_t> obstacle_mask() const {
     std::vector<std::uint8_t> m(spec.cell_count());
     for (std::size_t i = 0; i < m.size(); ++i) m[i] = view().classify(i) != CellClass::Free;
@@ -120,7 +114,7 @@ void BM_PlanningStep(benchmark::State& state, bool opencl, FrontierMetric metric
   Planner planner(*runtime, cfg);
   const CaveGrid& g = cave();
   const Box bounds = bounds_half_m > 0.0f ? Box{{-bounds_half_m, -bounds_half_m, -20.0f}, {bounds_half_m, bounds_half_m, 20.0f}}
-                                          : Box{g.spec.origin, g.spec.max_corner()};
+                                          : Box{g.spec.origin_m, g.spec.max_corner()};
   const State start = State::hover({0.0, 0.0, 0.0}, 0.3);
   PlanResult r = planner.plan(g.view(), bounds, start);  // warm-up: OpenCL program build
   for (auto _ : state) {
@@ -153,7 +147,7 @@ void BM_FrontierMemoryRound(benchmark::State& state, float bounds_half_m) {
   auto round = [&](int k) {
     GridView v = g.view();
     const float dx = 0.2f * static_cast<float>(k % 40 < 20 ? k % 40 : 40 - k % 40);
-    v.spec.origin.x() += dx;
+    v.spec.origin_m.x() += dx;
     memory.update(v, bounds);
     memory.note_position({dx, 0.0f, 0.0f});
     std::vector<Eigen::Vector3f> q = queries;
@@ -242,7 +236,7 @@ void BM_Csqmi(benchmark::State& state, bool opencl) {
   const PlannerConfig cfg;
   const auto beams = rt::lidar_beam_subset(cfg.beam_elevations, cfg.beam_azimuths, static_cast<float>(cfg.beam_half_fov_rad));
   const std::size_t cells = g.spec.cell_count();
-  const rt::CsqmiGrid cg{{g.log_odds.data(), cells}, {g.observed.data(), cells}, g.spec.dims, g.spec.origin, g.spec.resolution_m};
+  const rt::CsqmiGrid cg{g.spec, {g.log_odds.data(), cells}, {g.observed.data(), cells}};
   const rt::CsqmiParams params = cfg.csqmi_params(SensorModel{});
   std::vector<double> info(cands.size());
   rt::csqmi(*runtime, cg, params, endpoints, beams, info);  // warm-up
@@ -277,7 +271,7 @@ struct TunnelMap {
   /// the far ends of the open galleries (y > 10 m) stay unobserved.
   static void local(float cx, GridSpec& spec, std::vector<float>& lo, std::vector<std::uint8_t>& obs) {
     spec.dims = {100, 100, 60};
-    spec.origin = {cx - 10.0f, -10.0f, -6.0f};
+    spec.origin_m = {cx - 10.0f, -10.0f, -6.0f};
     spec.resolution_m = 0.2f;
     lo.assign(spec.cell_count(), 0.0f);
     obs.assign(spec.cell_count(), 0);

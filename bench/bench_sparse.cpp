@@ -113,7 +113,7 @@ const std::vector<Marked>& marked() {
     std::vector<std::uint32_t> marks;
     for (const Scan& s : scans()) {
       const RayBatch b = s.batch();
-      const gmmx::rt::RayGrid w = gmmx::ray_window(b, kRes, kRangeM);
+      const gmmx::rt::GridSpec w = gmmx::ray_window(b, kRes, kRangeM);
       gmmx::rt::RaytraceOptions opt;
       opt.max_range_m = kRangeM;
       gmmx::rt::raytrace_mark(runtime(), b, w, opt, marks);
@@ -319,7 +319,7 @@ void BM_EntropyGridScan(benchmark::State& state) {
 void BM_DenseEntropyScan(benchmark::State& state) {
   const gmmx::Box b = walk_box(6.0f);
   const Key lo = gmmx::lattice_key(b.min, kRes), hi = gmmx::lattice_key(b.max, kRes) + Key::Ones();
-  const gmmx::rt::RayGrid grid{kRes * lo.cast<float>(), hi - lo, kRes};
+  const gmmx::rt::GridSpec grid{kRes * lo.cast<float>(), hi - lo, kRes};
   std::vector<float> lo_odds(grid.cell_count(), 0.0f);
   std::vector<std::uint8_t> obs(grid.cell_count(), 0);
   std::vector<std::uint32_t> marks;

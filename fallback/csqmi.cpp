@@ -14,13 +14,13 @@ void csqmi_beams(const rt::CsqmiGrid& grid, std::span<const float> endpoints,
   const std::size_t items = out.size();
   const float* lo = grid.log_odds.data();
   const std::uint8_t* obs = grid.observed.data();
-  const int nx = grid.dims.x(), ny = grid.dims.y(), nz = grid.dims.z();
-  const float gx = grid.origin_m.x(), gy = grid.origin_m.y(), gz = grid.origin_m.z();
+  const int nx = grid.spec.dims.x(), ny = grid.spec.dims.y(), nz = grid.spec.dims.z();
+  const float gx = grid.spec.origin_m.x(), gy = grid.spec.origin_m.y(), gz = grid.spec.origin_m.z();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items, 16), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
       const int e = static_cast<int>(i / static_cast<std::size_t>(n_beams));
       const int b = static_cast<int>(i % static_cast<std::size_t>(n_beams));
-      out[i] = gmmx_csqmi_item(lo, obs, nx, ny, nz, gx, gy, gz, grid.resolution_m, endpoints.data(), beams.data(), e, b,
+      out[i] = gmmx_csqmi_item(lo, obs, nx, ny, nz, gx, gy, gz, grid.spec.resolution_m, endpoints.data(), beams.data(), e, b,
                                n_steps, delta, r_max, inv_4s2, band, kern.data(), certain_free_lo, certain_occ_lo);
     }
   });

@@ -274,7 +274,7 @@ std::size_t max_path(std::span<const rt::CellBox> boxes) {
 /// not compacted to the rays that meet a box: the walks of rays that miss cost less than the copy.
 class LaneTracer {
  public:
-  LaneTracer(const rt::RayGrid& grid, std::span<const rt::CellBox> boxes, float max_range_m, std::uint32_t* mask,
+  LaneTracer(const rt::GridSpec& grid, std::span<const rt::CellBox> boxes, float max_range_m, std::uint32_t* mask,
              const RayStop* stop = nullptr)
       : boxes_(boxes), mask_(mask), stop_(stop), max_range_(max_range_m), inv_res_(1.0f / grid.resolution_m),
         gx_(grid.origin_m.x()), gy_(grid.origin_m.y()), gz_(grid.origin_m.z()), nx_(grid.dims.x()), ny_(grid.dims.y()),
@@ -384,7 +384,7 @@ void mark_parallel(std::size_t n, std::size_t grain, std::size_t words, std::vec
 
 }  // namespace
 
-void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::RayGrid& grid,
+void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::GridSpec& grid,
                    std::span<const rt::CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
   const std::size_t words = rt::mark_word_count(grid);
   const std::size_t n = batch.ray_count();
@@ -416,7 +416,7 @@ namespace {
 
 /// Pass 1: each task draws its components' samples in chunks that stay in L1 and traces them at once
 /// (stop: the rays' barrier and target, boxes then the whole grid).
-void mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+void mark_samples(const rt::SampleRays& rays, const rt::GridSpec& grid, std::span<const rt::CellBox> boxes,
                   float max_range_m, const RayStop* stop, std::vector<std::uint32_t>& marks) {
   const std::size_t words = rt::mark_word_count(grid);
   const std::size_t components = rays.samples.component_count();
@@ -443,7 +443,7 @@ void mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span
 
 /// Occupied bits of the cells (anywhere in the grid) where occupied samples end, ORed into barrier:
 /// the end points as gmmx_rt_prepare computes them, so exactly the cells the trace marks occupied.
-void mark_occupied_ends(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+void mark_occupied_ends(const rt::SampleRays& rays, const rt::GridSpec& grid, float max_range_m,
                         std::vector<std::uint32_t>& barrier) {
   const std::size_t words = rt::mark_word_count(grid);
   const std::size_t components = rays.samples.component_count();
@@ -480,12 +480,12 @@ void mark_occupied_ends(const rt::SampleRays& rays, const rt::RayGrid& grid, flo
 
 }  // namespace
 
-void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+void raytrace_mark_samples(const rt::SampleRays& rays, const rt::GridSpec& grid, std::span<const rt::CellBox> boxes,
                            float max_range_m, std::vector<std::uint32_t>& marks) {
   mark_samples(rays, grid, boxes, max_range_m, nullptr, marks);
 }
 
-void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::GridSpec& grid, float max_range_m,
                                     std::vector<std::uint32_t> barrier, std::span<const std::uint32_t> target,
                                     std::vector<std::uint32_t>& marks) {
   const std::size_t words = rt::mark_word_count(grid);
@@ -500,7 +500,7 @@ void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGri
   mark_samples(rays, grid, std::span<const rt::CellBox>(&all, 1), max_range_m, &stop, marks);
 }
 
-rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
+rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::GridSpec& grid, rt::RayGridArrays arrays,
                                  const rt::LogOddsParams& params) {
   const std::size_t cells = grid.cell_count();
   const std::size_t words = std::min(marks.size(), rt::mark_word_count(grid));

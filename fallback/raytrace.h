@@ -14,13 +14,13 @@ namespace gmmx::fallback {
 
 /// Inputs already validated by runtime/raytrace.cpp. boxes: clipped to the grid, non-empty.
 /// group_begin: G + 1 offsets, or empty with G == N (one origin per ray).
-void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::RayGrid& grid,
+void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::GridSpec& grid,
                    std::span<const rt::CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks);
 
 /// Pass 1 for rays made of GMM samples (rt::SampleRays): each task draws its components' samples in
 /// small chunks (fallback::sample_component_range, the very points gmm_sample writes) and traces them
 /// at once, so the samples are never stored. Same marks as gmm_sample + raytrace_mark.
-void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+void raytrace_mark_samples(const rt::SampleRays& rays, const rt::GridSpec& grid, std::span<const rt::CellBox> boxes,
                            float max_range_m, std::vector<std::uint32_t>& marks);
 
 /// raytrace_mark_samples with stopping walks (RaytraceOptions::free_stops_at_occupied): every ray is
@@ -28,12 +28,12 @@ void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, 
 /// occupied in `barrier` (a mask in the marks' layout: the grid's occupied cells, to which the cells
 /// where the batch's occupied samples end are added); an occupied sample marks its end cell occupied
 /// all the same. Only cells that `target` has a bit for are marked (empty: every cell).
-void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::GridSpec& grid, float max_range_m,
                                     std::vector<std::uint32_t> barrier, std::span<const std::uint32_t> target,
                                     std::vector<std::uint32_t>& marks);
 
 /// Applies marks to the arrays and returns (cells free, cells occupied).
-rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
+rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::GridSpec& grid, rt::RayGridArrays arrays,
                                  const rt::LogOddsParams& params);
 
 }  // namespace gmmx::fallback

@@ -89,17 +89,16 @@ std::vector<float> lidar_beam_subset(int n_elevations, int n_azimuths, float hal
 void csqmi(Runtime& runtime, const CsqmiGrid& grid, const CsqmiParams& params, std::span<const float> endpoints,
            std::span<const float> beams, std::span<double> out_info_nats, std::vector<float>* out_per_beam) {
   // Validate once, before any backend runs.
-  if ((grid.dims.array() < 1).any()) throw std::invalid_argument("csqmi: grid dims must be >= 1 per axis");
-  const std::size_t cells = static_cast<std::size_t>(grid.dims.x()) * static_cast<std::size_t>(grid.dims.y()) *
-                            static_cast<std::size_t>(grid.dims.z());
+  if ((grid.spec.dims.array() < 1).any()) throw std::invalid_argument("csqmi: grid dims must be >= 1 per axis");
+  const std::size_t cells = grid.spec.cell_count();
   if (cells > static_cast<std::size_t>(std::numeric_limits<std::int32_t>::max()))
     throw std::invalid_argument("csqmi: grid has more than 2^31 - 1 cells");
   if (grid.log_odds.size() != cells || grid.observed.size() != cells)
     throw std::invalid_argument("csqmi: log_odds and observed must hold " + std::to_string(cells) + " values each");
-  if (!grid.origin_m.allFinite()) throw std::invalid_argument("csqmi: grid origin is not finite");
-  const int n_steps = csqmi_steps(params, grid.resolution_m);
-  const int band = csqmi_band(params, grid.resolution_m);
-  const std::vector<float> kern = csqmi_kernel_weights(params, grid.resolution_m);
+  if (!grid.spec.origin_m.allFinite()) throw std::invalid_argument("csqmi: grid origin is not finite");
+  const int n_steps = csqmi_steps(params, grid.spec.resolution_m);
+  const int band = csqmi_band(params, grid.spec.resolution_m);
+  const std::vector<float> kern = csqmi_kernel_weights(params, grid.spec.resolution_m);
   if (endpoints.size() % 4 != 0) throw std::invalid_argument("csqmi: endpoints must hold (x, y, z, yaw) per endpoint");
   if (beams.size() % 3 != 0) throw std::invalid_argument("csqmi: beams must hold (x, y, z) per beam");
   const std::size_t n_end = endpoints.size() / 4, n_beams = beams.size() / 3;
@@ -116,7 +115,7 @@ void csqmi(Runtime& runtime, const CsqmiGrid& grid, const CsqmiParams& params, s
       throw std::invalid_argument("csqmi: beam " + std::to_string(b) + " is not a unit vector");
   }
   std::vector<float> per_beam(n_end * n_beams, 0.0f);
-  const float delta = params.step_m > 0.0f ? params.step_m : grid.resolution_m;
+  const float delta = params.step_m > 0.0f ? params.step_m : grid.spec.resolution_m;
   const float inv_4s2 = 1.0f / (4.0f * params.noise_sigma_m * params.noise_sigma_m);
   if (!per_beam.empty()) {
     runtime.dispatch(

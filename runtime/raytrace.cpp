@@ -14,13 +14,13 @@ namespace gmmx::rt {
 
 // runtime/raytrace_cl.cpp (built with OpenCL only; without it, the device lambdas that call them are
 // never invoked, so never emitted).
-void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
+void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const GridSpec& grid,
                  std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks);
 /// Pass 1 for rays made of GMM samples, the samples drawn into a device buffer that the trace reads.
-void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, std::span<const CellBox> boxes,
+void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const GridSpec& grid, std::span<const CellBox> boxes,
                          float max_range_m, std::vector<std::uint32_t>& marks);
 /// The same with stopping walks (fallback::raytrace_mark_samples_stopping's contract).
-void raytrace_samples_stopping_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, float max_range_m,
+void raytrace_samples_stopping_cl(ClContext& ctx, const SampleRays& rays, const GridSpec& grid, float max_range_m,
                                   const std::vector<std::uint32_t>& barrier, std::span<const std::uint32_t> target,
                                   std::vector<std::uint32_t>& marks);
 
@@ -52,7 +52,7 @@ bool all_finite(std::span<const float> v) {
 
 }  // namespace
 
-void validate_raytrace(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options) {
+void validate_raytrace(const RayBatch& batch, const GridSpec& grid, const RaytraceOptions& options) {
   if (!(grid.resolution_m > 0.0f) || !std::isfinite(grid.resolution_m)) {
     throw std::invalid_argument("raytrace: grid resolution must be finite and > 0, got " + std::to_string(grid.resolution_m));
   }
@@ -102,7 +102,7 @@ struct Prepared {
   std::span<const std::uint32_t> group_begin;
 };
 
-std::vector<CellBox> clipped_boxes(const RayGrid& grid, const RaytraceOptions& options) {
+std::vector<CellBox> clipped_boxes(const GridSpec& grid, const RaytraceOptions& options) {
   std::vector<CellBox> boxes;
   if (options.boxes.empty()) {
     boxes.push_back(grid.whole());
@@ -115,7 +115,7 @@ std::vector<CellBox> clipped_boxes(const RayGrid& grid, const RaytraceOptions& o
   return boxes;
 }
 
-void validate_insert(const RayGrid& grid, RayGridArrays arrays, const LogOddsParams& params) {
+void validate_insert(const GridSpec& grid, RayGridArrays arrays, const LogOddsParams& params) {
   if (grid.cell_count() > 0 && (arrays.log_odds == nullptr || arrays.observed == nullptr)) {
     throw std::invalid_argument("raytrace_insert: null log-odds or observed array");
   }
@@ -126,7 +126,7 @@ void validate_insert(const RayGrid& grid, RayGridArrays arrays, const LogOddsPar
 }
 
 /// Both bits of every cell in the boxes, in the marks' layout; empty when one box is the whole grid.
-std::vector<std::uint32_t> target_mask(const RayGrid& grid, std::span<const CellBox> boxes) {
+std::vector<std::uint32_t> target_mask(const GridSpec& grid, std::span<const CellBox> boxes) {
   if (boxes.size() == 1 && boxes[0].lo == Eigen::Vector3i::Zero() && boxes[0].hi == grid.dims) return {};
   std::vector<std::uint32_t> target(mark_word_count(grid), 0u);
   const int nx = grid.dims.x(), ny = grid.dims.y();
@@ -141,7 +141,7 @@ std::vector<std::uint32_t> target_mask(const RayGrid& grid, std::span<const Cell
 }
 
 /// The grid's occupied cells (observed, log-odds > 0) as occupied bits in the marks' layout.
-std::vector<std::uint32_t> occupied_mask(const RayGrid& grid, const RayGridArrays& arrays) {
+std::vector<std::uint32_t> occupied_mask(const GridSpec& grid, const RayGridArrays& arrays) {
   const std::size_t cells = grid.cell_count();
   std::vector<std::uint32_t> mask(mark_word_count(grid), 0u);
   for (std::size_t i = 0; i < cells; ++i)
@@ -149,7 +149,7 @@ std::vector<std::uint32_t> occupied_mask(const RayGrid& grid, const RayGridArray
   return mask;
 }
 
-Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options) {
+Prepared prepare(const RayBatch& batch, const GridSpec& grid, const RaytraceOptions& options) {
   validate_raytrace(batch, grid, options);
   Prepared p;
   p.boxes = clipped_boxes(grid, options);
@@ -167,7 +167,7 @@ Prepared prepare(const RayBatch& batch, const RayGrid& grid, const RaytraceOptio
 /// host, where the grid lives (kernels/raytrace.cl). The apply cannot throw, so a device failure
 /// never leaves a half-applied batch behind.
 template <class MarkCl, class MarkCpu>
-RaytraceStats mark_and_apply(Runtime& runtime, const char* kernel, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats mark_and_apply(Runtime& runtime, const char* kernel, const GridSpec& grid, RayGridArrays arrays,
                              const LogOddsParams& params, std::vector<std::uint32_t>& marks, MarkCl&& mark_cl,
                              MarkCpu&& mark_cpu) {
   RaytraceStats stats;
@@ -194,7 +194,7 @@ RaytraceStats mark_and_apply(Runtime& runtime, const char* kernel, const RayGrid
 
 }  // namespace
 
-void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options,
+void raytrace_mark(Runtime& runtime, const RayBatch& batch, const GridSpec& grid, const RaytraceOptions& options,
                    std::vector<std::uint32_t>& marks) {
   const Prepared p = prepare(batch, grid, options);
   runtime.dispatch(
@@ -212,13 +212,13 @@ void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid,
       });
 }
 
-RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const GridSpec& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options) {
   std::vector<std::uint32_t> marks;
   return raytrace_insert(runtime, batch, grid, arrays, params, options, marks);
 }
 
-RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const GridSpec& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options,
                               std::vector<std::uint32_t>& marks_out) {
   validate_insert(grid, arrays, params);
@@ -235,7 +235,7 @@ RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const Ray
   return stats;
 }
 
-RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, const GridSpec& grid, RayGridArrays arrays,
                                       const LogOddsParams& params, const RaytraceOptions& options) {
   validate_insert(grid, arrays, params);
   const SampleBatch& sb = rays.samples;

@@ -49,26 +49,26 @@ struct RaytraceOptions {
 
 /// Throws std::invalid_argument on a malformed grid, batch or options (sizes, non-positive or
 /// non-finite resolution, group offsets not ascending, NaN/Inf coordinates, too many boxes).
-void validate_raytrace(const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options);
+void validate_raytrace(const RayBatch& batch, const GridSpec& grid, const RaytraceOptions& options);
 
 /// Pass 1 only: marks (resized to mark_word_count(grid) and overwritten) receive the OR of the
 /// marks of every ray, without touching any log-odds. Used where the updates go to another store
 /// (the OG baseline's sparse global map, the entropy grid's incremental sum).
-void raytrace_mark(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, const RaytraceOptions& options,
+void raytrace_mark(Runtime& runtime, const RayBatch& batch, const GridSpec& grid, const RaytraceOptions& options,
                    std::vector<std::uint32_t>& marks);
 
 /// Pass 1 + pass 2: traces the batch and applies the updates to the arrays.
-RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const GridSpec& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options = {});
 /// The same, leaving pass 1's mask in `marks` (marks_words(grid) words, as raytrace_mark gives it):
 /// for a caller that applies the same scan to a second grid on the same lattice.
-RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats raytrace_insert(Runtime& runtime, const RayBatch& batch, const GridSpec& grid, RayGridArrays arrays,
                               const LogOddsParams& params, const RaytraceOptions& options,
                               std::vector<std::uint32_t>& marks);
 
 /// raytrace_insert for rays made of GMM samples. Throws std::invalid_argument on a malformed sample
 /// batch (validate_sample_batch), origin indices out of range or per-component spans of the wrong size.
-RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, const RayGrid& grid, RayGridArrays arrays,
+RaytraceStats raytrace_insert_samples(Runtime& runtime, const SampleRays& rays, const GridSpec& grid, RayGridArrays arrays,
                                       const LogOddsParams& params, const RaytraceOptions& options = {});
 
 }  // namespace gmmx::rt

@@ -30,7 +30,7 @@ struct StopBuffers {
 /// Pass 1 on the device for n rays whose origins, end points and occupancy flags are already in
 /// device buffers (laid out as in RayBatch). stop: stopping walks (boxes is then the whole grid).
 void raytrace_buffers(ClContext& ctx, const cl::Buffer& origins, const cl::Buffer& ends, const cl::Buffer& occ,
-                      std::size_t n, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
+                      std::size_t n, std::span<const std::uint32_t> group_begin, const GridSpec& grid,
                       std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks,
                       const StopBuffers* stop = nullptr) {
   const std::size_t words = mark_word_count(grid);
@@ -117,7 +117,7 @@ void raytrace_buffers(ClContext& ctx, const cl::Buffer& origins, const cl::Buffe
 
 }  // namespace
 
-void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const RayGrid& grid,
+void raytrace_cl(ClContext& ctx, const RayBatch& batch, std::span<const std::uint32_t> group_begin, const GridSpec& grid,
                  std::span<const CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
   const std::size_t n = batch.ray_count();
   marks.assign(mark_word_count(grid), 0u);
@@ -136,7 +136,7 @@ namespace {
 
 /// Draws the samples into a device buffer that pass 1 reads as its end points, with one origin per
 /// component (the groups are the sample offsets): the samples never leave the device.
-void samples_on_device(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, std::span<const CellBox> boxes,
+void samples_on_device(ClContext& ctx, const SampleRays& rays, const GridSpec& grid, std::span<const CellBox> boxes,
                        float max_range_m, std::vector<std::uint32_t>& marks, const StopBuffers* stop) {
   const SampleBatch& sb = rays.samples;
   const std::size_t n = sb.sample_count(), m = sb.component_count();
@@ -160,12 +160,12 @@ void samples_on_device(ClContext& ctx, const SampleRays& rays, const RayGrid& gr
 
 }  // namespace
 
-void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, std::span<const CellBox> boxes,
+void raytrace_samples_cl(ClContext& ctx, const SampleRays& rays, const GridSpec& grid, std::span<const CellBox> boxes,
                          float max_range_m, std::vector<std::uint32_t>& marks) {
   samples_on_device(ctx, rays, grid, boxes, max_range_m, marks, nullptr);
 }
 
-void raytrace_samples_stopping_cl(ClContext& ctx, const SampleRays& rays, const RayGrid& grid, float max_range_m,
+void raytrace_samples_stopping_cl(ClContext& ctx, const SampleRays& rays, const GridSpec& grid, float max_range_m,
                                   const std::vector<std::uint32_t>& barrier, std::span<const std::uint32_t> target,
                                   std::vector<std::uint32_t>& marks) {
   const CellBox all{Eigen::Vector3i::Zero(), grid.dims};

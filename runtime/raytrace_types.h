@@ -5,9 +5,8 @@
 #include <cstdint>
 #include <span>
 
-#include <Eigen/Core>
-
 #include "runtime/gmm_sample_types.h"
+#include "runtime/grid_types.h"
 
 namespace gmmx::rt {
 
@@ -17,35 +16,6 @@ inline constexpr std::size_t kMaxRaytraceBoxes = 8;
 /// 2-bit per-cell marks of pass 1.
 inline constexpr std::uint8_t kMarkFree = 1;
 inline constexpr std::uint8_t kMarkOccupied = 2;
-
-/// Half-open box of cell indices [lo, hi) of a dense grid.
-struct CellBox {
-  Eigen::Vector3i lo = Eigen::Vector3i::Zero();
-  Eigen::Vector3i hi = Eigen::Vector3i::Zero();
-
-  bool empty() const { return (hi.array() <= lo.array()).any(); }
-  std::size_t count() const {
-    if (empty()) return 0;
-    const Eigen::Vector3i d = hi - lo;
-    return static_cast<std::size_t>(d.x()) * static_cast<std::size_t>(d.y()) * static_cast<std::size_t>(d.z());
-  }
-  bool contains(const Eigen::Vector3i& c) const {
-    return (c.array() >= lo.array()).all() && (c.array() < hi.array()).all();
-  }
-  bool operator==(const CellBox&) const = default;
-};
-
-/// Geometry of the dense grid being traced into.
-struct RayGrid {
-  Eigen::Vector3f origin_m = Eigen::Vector3f::Zero();  ///< world position of the min corner of cell (0,0,0)
-  Eigen::Vector3i dims = Eigen::Vector3i::Zero();      ///< cells per axis, each >= 1
-  float resolution_m = 0.2f;                           ///< cell edge, > 0
-
-  std::size_t cell_count() const {
-    return static_cast<std::size_t>(dims.x()) * static_cast<std::size_t>(dims.y()) * static_cast<std::size_t>(dims.z());
-  }
-  CellBox whole() const { return CellBox{Eigen::Vector3i::Zero(), dims}; }
-};
 
 /// A batch of rays. Spans must stay valid for the call.
 struct RayBatch {
@@ -98,7 +68,7 @@ struct RaytraceStats {
 };
 
 /// Words of the pass-1 mask for a grid: ceil(cell_count / 16).
-inline std::size_t mark_word_count(const RayGrid& grid) { return (grid.cell_count() + 15) / 16; }
+inline std::size_t mark_word_count(const GridSpec& grid) { return (grid.cell_count() + 15) / 16; }
 /// The 2-bit mark of cell `linear` in a pass-1 mask.
 inline std::uint8_t mark_of(std::span<const std::uint32_t> marks, std::size_t linear) {
   return static_cast<std::uint8_t>((marks[linear >> 4] >> (2 * (linear & 15))) & 3u);

@@ -159,7 +159,7 @@ struct RandomGrid {
       log_odds[i] = static_cast<float>(std::log(p / (1.0 - p)));
     }
   }
-  rt::CsqmiGrid view() const { return {log_odds, observed, dims, origin, res}; }
+  rt::CsqmiGrid view() const { return {{origin, dims, res}, log_odds, observed}; }
   double probability(int x, int y, int z) const {
     const std::size_t i = static_cast<std::size_t>(x + dims.x() * (y + dims.y() * z));
     return observed[i] ? 1.0 / (1.0 + std::exp(-static_cast<double>(log_odds[i]))) : 0.5;

@@ -229,7 +229,7 @@ TEST(Frontiers, MaskAndFieldsMatchBruteForce) {
     const TestGrid m = random_map({14, 11, 8}, 0.15 + 0.1 * trial, 0.1, r);
     const GridView v = m.view();
     Box bounds;
-    bounds.min = m.spec.origin + Eigen::Vector3f(0.6f, 0.3f, 0.0f);
+    bounds.min = m.spec.origin_m + Eigen::Vector3f(0.6f, 0.3f, 0.0f);
     bounds.max = m.spec.max_corner() - Eigen::Vector3f(0.8f, 0.0f, 0.4f);
     const rt::ThreadBudget budget(2);
     const auto mask = frontier_mask(v, bounds, budget);
@@ -261,11 +261,11 @@ TEST(Frontiers, QueriedDistancesEqualTheFieldAtTheQueryCells) {
   const TestGrid m = random_map({16, 13, 9}, 0.2, 0.1, r);
   const GridView v = m.view();
   const rt::ThreadBudget budget(2);
-  const auto mask = frontier_mask(v, {m.spec.origin, m.spec.max_corner()}, budget);
+  const auto mask = frontier_mask(v, {m.spec.origin_m, m.spec.max_corner()}, budget);
   std::vector<Eigen::Vector3f> queries;
   for (int k = 0; k < 40; ++k) {
     const Eigen::Vector3f u(static_cast<float>(r()), static_cast<float>(r()), static_cast<float>(r()));
-    queries.push_back(m.spec.origin + (m.spec.max_corner() - m.spec.origin).cwiseProduct(u * 1.2f - Eigen::Vector3f::Constant(0.1f)));
+    queries.push_back(m.spec.origin_m + (m.spec.max_corner() - m.spec.origin_m).cwiseProduct(u * 1.2f - Eigen::Vector3f::Constant(0.1f)));
   }
   for (auto metric : {FrontierMetric::Euclidean, FrontierMetric::Geodesic}) {
     const auto field = site_distance(v, mask, metric, budget);
@@ -288,7 +288,7 @@ TEST(Frontiers, QueriedDistancesEqualTheFieldAtTheQueryCells) {
 TEST(Frontiers, GridEdgeIsNotAFrontierAndBoundsRestrict) {
   Rng r(5);
   TestGrid m = random_map({10, 10, 6}, 0.0, 0.0, r);  // all known free: no frontier at all
-  const Box everywhere{m.spec.origin - Eigen::Vector3f::Constant(1), m.spec.max_corner() + Eigen::Vector3f::Constant(1)};
+  const Box everywhere{m.spec.origin_m - Eigen::Vector3f::Constant(1), m.spec.max_corner() + Eigen::Vector3f::Constant(1)};
   const rt::ThreadBudget budget(1);
   auto mask = frontier_mask(m.view(), everywhere, budget);
   EXPECT_EQ(std::count(mask.begin(), mask.end(), 1), 0);
@@ -297,7 +297,7 @@ TEST(Frontiers, GridEdgeIsNotAFrontierAndBoundsRestrict) {
   m.observed[m.spec.linear(5, 5, 3)] = 0;  // one unknown cell: its 6 free neighbours are frontiers
   mask = frontier_mask(m.view(), everywhere, budget);
   EXPECT_EQ(std::count(mask.begin(), mask.end(), 1), 6);
-  const Box elsewhere{m.spec.origin, m.spec.origin + Eigen::Vector3f::Constant(0.5f)};
+  const Box elsewhere{m.spec.origin_m, m.spec.origin_m + Eigen::Vector3f::Constant(0.5f)};
   mask = frontier_mask(m.view(), elsewhere, budget);
   EXPECT_EQ(std::count(mask.begin(), mask.end(), 1), 0);
 }
@@ -311,7 +311,7 @@ TEST(Frontiers, GeodesicDistanceDoesNotPassThroughWalls) {
     for (int y = 0; y < 16; ++y) m.log_odds[m.spec.linear(10, y, z)] = 2.0f;
   for (int z = 0; z < 3; ++z)
     for (int y = 0; y < 20; ++y) m.observed[m.spec.linear(20, y, z)] = 0;  // unknown column at x = 20
-  const Box all{m.spec.origin, m.spec.max_corner()};
+  const Box all{m.spec.origin_m, m.spec.max_corner()};
   const rt::ThreadBudget budget(1);
   const auto mask = frontier_mask(m.view(), all, budget);
   const auto eu = site_distance(m.view(), mask, FrontierMetric::Euclidean, budget);

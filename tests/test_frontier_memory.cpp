@@ -58,7 +58,7 @@ std::vector<std::uint8_t> dense_states(const FrontierMemory& m) {
 /// The coarse state a fold of `g` gives coarse cell (x, y, z) of `spec`, by explicit containment:
 /// -1 when no observed local cell centre lies in it.
 int brute_state(const TestGrid& g, const GridSpec& spec, int x, int y, int z) {
-  const Eigen::Vector3f lo = spec.origin + spec.resolution_m * Eigen::Vector3f(float(x), float(y), float(z));
+  const Eigen::Vector3f lo = spec.origin_m + spec.resolution_m * Eigen::Vector3f(float(x), float(y), float(z));
   const Eigen::Vector3f hi = lo + Eigen::Vector3f::Constant(spec.resolution_m);
   int nf = 0, no = 0;
   for (int k = 0; k < g.spec.dims.z(); ++k)
@@ -500,7 +500,7 @@ Eigen::Vector3f random_point(std::uint32_t seed, std::uint32_t i, const Box& box
 void expect_same(const FrontierMemory& m, const reference::DenseFrontierMemory& d, const std::string& where) {
   const GridSpec& s = m.spec();
   ASSERT_EQ(s.dims, d.spec().dims) << where;
-  ASSERT_EQ(s.origin, d.spec().origin) << where;
+  ASSERT_EQ(s.origin_m, d.spec().origin_m) << where;
   ASSERT_EQ(dense_states(m), d.states()) << where;
   std::size_t given_up_differ = 0;
   for (int z = 0; z < s.dims.z(); ++z)
@@ -616,7 +616,7 @@ TEST(FrontierMemory, KilometreBoundsStoreOnlyTheObservedBlocks) {
             1.5 * static_cast<double>(bytes_a) / static_cast<double>(blocks_a));
   EXPECT_GT(m.frontier_count(), frontiers_a);
   // The fold of the far grid against brute-force containment, on sampled coarse cells around it.
-  const Eigen::Vector3i lo = s.cell_of(b.spec.origin), hi = s.cell_of(b.spec.max_corner());
+  const Eigen::Vector3i lo = s.cell_of(b.spec.origin_m), hi = s.cell_of(b.spec.max_corner());
   int known = 0;
   for (std::uint32_t k = 0; k < 300; ++k) {
     const Eigen::Vector3i c = lo + Eigen::Vector3i(static_cast<int>(philox_u32(20, 3 * k) % static_cast<std::uint32_t>(hi.x() - lo.x() + 1)),

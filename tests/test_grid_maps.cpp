@@ -62,7 +62,7 @@ TEST(LocalGrid, DefaultsFollowThePaperAndOctomap) {
   LocalGrid h(LocalGridConfig{}, SensorModel{}, Eigen::Vector3d(3.05, -7.3, 1.01));
   const Eigen::Vector3i c = h.spec().cell_of(Eigen::Vector3f(3.05f, -7.3f, 1.01f));
   EXPECT_EQ(c, h.center_cell());
-  const Eigen::Vector3f k = h.spec().origin / 0.2f;
+  const Eigen::Vector3f k = h.spec().origin_m / 0.2f;
   EXPECT_LT((k - k.array().round().matrix()).cwiseAbs().maxCoeff(), 1e-4f);
   for (std::size_t i = 0; i < h.spec().cell_count(); i += 997) EXPECT_EQ(h.view().classify(i), CellClass::Unknown);
 }
@@ -140,8 +140,8 @@ TEST(LocalGrid, NovelBoxesExactlyCoverTheNewRegionAndOverlapIsCopied) {
       EXPECT_FALSE(b.cells.empty());
       EXPECT_EQ(b.keys.lo, b.cells.lo + new_key);
       EXPECT_EQ(b.keys.hi, b.cells.hi + new_key);
-      EXPECT_LT((b.world.min - (g.spec().origin + 0.2f * b.cells.lo.cast<float>())).norm(), 1e-4f);
-      EXPECT_LT((b.world.max - (g.spec().origin + 0.2f * b.cells.hi.cast<float>())).norm(), 1e-4f);
+      EXPECT_LT((b.world.min - (g.spec().origin_m + 0.2f * b.cells.lo.cast<float>())).norm(), 1e-4f);
+      EXPECT_LT((b.world.max - (g.spec().origin_m + 0.2f * b.cells.hi.cast<float>())).norm(), 1e-4f);
       for (int z = b.cells.lo.z(); z < b.cells.hi.z(); ++z)
         for (int y = b.cells.lo.y(); y < b.cells.hi.y(); ++y)
           for (int x = b.cells.lo.x(); x < b.cells.hi.x(); ++x) {

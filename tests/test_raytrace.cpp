@@ -73,8 +73,8 @@ struct Rays {
   }
 };
 
-rt::RayGrid test_grid() {
-  rt::RayGrid g;
+rt::GridSpec test_grid() {
+  rt::GridSpec g;
   g.origin_m = Eigen::Vector3f(-2.1f, -1.7f, -0.9f);  // deliberately off the 0.2 m lattice
   g.dims = Eigen::Vector3i(24, 20, 14);
   g.resolution_m = 0.2f;
@@ -82,7 +82,7 @@ rt::RayGrid test_grid() {
 }
 
 /// Rays of one kind from one origin; kinds cover the special cases.
-Rays make_rays(Philox& rng, const rt::RayGrid& g, int kind, int count) {
+Rays make_rays(Philox& rng, const rt::GridSpec& g, int kind, int count) {
   Rays r;
   const Eigen::Vector3f lo = g.origin_m - Eigen::Vector3f::Constant(1.0f);
   const Eigen::Vector3f hi = g.origin_m + g.resolution_m * g.dims.cast<float>() + Eigen::Vector3f::Constant(1.0f);
@@ -133,7 +133,7 @@ class Raytrace : public ::testing::TestWithParam<test::BackendCase> {};
 
 TEST_P(Raytrace, MatchesBruteForceReference) {
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   Philox rng(7);
   std::size_t cells_checked = 0, ambiguous = 0, marked = 0;
   const std::array<rt::CellBox, 3> three = {rt::CellBox{{0, 0, 0}, {8, 20, 14}}, rt::CellBox{{8, 0, 0}, {24, 7, 14}},
@@ -182,7 +182,7 @@ TEST_P(Raytrace, MatchesBruteForceReference) {
 TEST_P(Raytrace, SmallBoxesMatchBruteForceReference) {
   // Small boxes, far from the grid's edges (like a recenter's novel slabs), with and without max range.
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   Philox rng(17);
   const std::array<rt::CellBox, 2> small = {rt::CellBox{{2, 3, 4}, {6, 9, 7}}, rt::CellBox{{10, 0, 0}, {12, 20, 14}}};
   std::size_t marked = 0;
@@ -209,7 +209,7 @@ TEST_P(Raytrace, GenericRaysMatchReferenceExactly) {
   // Random rays in general position never graze a voxel within kGrazeEpsCells except by chance, so
   // lower == upper almost everywhere and the kernel must reproduce the exact voxel set.
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   Philox rng(11);
   std::size_t exact = 0, total = 0;
   for (int round = 0; round < 20; ++round) {
@@ -229,7 +229,7 @@ TEST_P(Raytrace, GenericRaysMatchReferenceExactly) {
 TEST_P(Raytrace, FacePlaneRayTakesTheUpperCell) {
   // A ray exactly in the plane y = k (a cell face) follows the half-open convention: cells with iy = k.
   rt::Runtime runtime(GetParam().options);
-  rt::RayGrid g;
+  rt::GridSpec g;
   g.origin_m = Eigen::Vector3f::Zero();
   g.dims = Eigen::Vector3i(10, 10, 10);
   g.resolution_m = 0.25f;  // exact in binary, so the plane is exact in float
@@ -283,7 +283,7 @@ TEST_P(Raytrace, BatchSemantics) {
 TEST_P(Raytrace, GroupsAndPerRayOriginsAgree) {
   // The same rays given as groups, as one origin per ray, and ray by ray give the same grid.
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   Philox rng(3);
   Rays grouped;
   grouped.groups.push_back(0);
@@ -405,7 +405,7 @@ TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
   one.threads = 1;
   rt::Runtime cpu1(one);
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   const rt::LogOddsParams params;
   for (int variant = 0; variant < 3; ++variant) {
     rt::RaytraceOptions opt;
@@ -455,7 +455,7 @@ TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
 
 /// Cells a ray visits through the whole grid, in order along it: the plain kernel's cells of that one
 /// ray (raytrace_mark), sorted by where the segment enters each cell (in double).
-std::vector<std::uint32_t> cells_along(rt::Runtime& runtime, const rt::RayGrid& g, const Eigen::Vector3f& o,
+std::vector<std::uint32_t> cells_along(rt::Runtime& runtime, const rt::GridSpec& g, const Eigen::Vector3f& o,
                                        const Eigen::Vector3f& e) {
   Rays one;
   one.add_origin(o);
@@ -505,7 +505,7 @@ TEST_P(Raytrace, StoppingSampleRaysMatchAWalkAlongEachRay) {
   one.threads = 1;
   rt::Runtime cpu1(one);
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   const rt::LogOddsParams params;
   std::vector<float> ends(3 * sb.sample_count());
   rt::gmm_sample(cpu1, sb, ends);
@@ -598,7 +598,7 @@ TEST_P(Raytrace, StoppingSampleRaysMatchAWalkAlongEachRay) {
 
 TEST_P(Raytrace, RejectsBadInput) {
   rt::Runtime runtime(GetParam().options);
-  const rt::RayGrid g = test_grid();
+  const rt::GridSpec g = test_grid();
   std::vector<std::uint32_t> marks;
   Rays r;
   r.origins = {0, 0, 0};
@@ -618,7 +618,7 @@ TEST_P(Raytrace, RejectsBadInput) {
   rt::RaytraceOptions opt;
   opt.boxes = many;
   EXPECT_THROW(rt::raytrace_mark(runtime, r.batch(), g, opt, marks), std::invalid_argument);
-  rt::RayGrid bad = g;
+  rt::GridSpec bad = g;
   bad.resolution_m = 0.0f;
   EXPECT_THROW(rt::raytrace_mark(runtime, r.batch(), bad, {}, marks), std::invalid_argument);
   bad = g;

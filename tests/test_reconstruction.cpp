@@ -140,8 +140,7 @@ TEST(Reconstruction, ClampedCertaintyKeepsTheClassesAtTheClampsAndLeavesNoInform
   LocalGrid unknown(gc, SensorModel{}, centre);
   auto info = [&](const LocalGrid& g) {
     const std::size_t cells = g.spec().cell_count();
-    const rt::CsqmiGrid cg{{g.log_odds().data(), cells}, {g.observed().data(), cells}, g.spec().dims,
-                           g.spec().origin, g.spec().resolution_m};
+    const rt::CsqmiGrid cg{g.spec(), {g.log_odds().data(), cells}, {g.observed().data(), cells}};
     const std::vector<float> endpoints{0.0f, 0.0f, 0.0f, 0.0f, 3.0f, 0.5f, 0.0f, 0.0f};
     std::vector<double> out(2);
     rt::csqmi(runtime, cg, params, endpoints, beams, out);

@@ -55,12 +55,7 @@ std::int64_t EntropyGrid::entropy_units(float log_odds) {
 }
 
 GridView DenseCells::view() const {
-  GridView v;
-  v.spec = spec;
-  v.log_odds = log_odds.data();
-  v.observed = observed.data();
-  v.occupied_threshold_log_odds = occupied_threshold_log_odds;
-  return v;
+  return GridView{spec, log_odds.data(), observed.data(), occupied_threshold_log_odds};
 }
 
 EntropyGrid::EntropyGrid(const EntropyGridConfig& config)
@@ -84,7 +79,7 @@ EntropyGrid::EntropyGrid(const EntropyGridConfig& config)
   origin_key_ = lo;
   spec_.dims = hi - lo;
   spec_.resolution_m = res;
-  spec_.origin = res * lo.cast<float>();
+  spec_.origin_m = res * lo.cast<float>();
   cell_count_ = static_cast<std::uint64_t>(spec_.dims.x()) * static_cast<std::uint64_t>(spec_.dims.y()) *
                 static_cast<std::uint64_t>(spec_.dims.z());
   entropy_nats_ = max_entropy_nats();
@@ -119,7 +114,7 @@ DenseCells EntropyGrid::dense(const rt::CellBox& keys) const {
   DenseCells d;
   const Eigen::Vector3i lo = keys.lo.cwiseMax(origin_key_), hi = keys.hi.cwiseMin(origin_key_ + spec_.dims);
   d.spec.resolution_m = spec_.resolution_m;
-  d.spec.origin = spec_.resolution_m * lo.cast<float>();
+  d.spec.origin_m = spec_.resolution_m * lo.cast<float>();
   d.occupied_threshold_log_odds = config_.sensor.occupied_threshold_log_odds();
   if ((hi.array() <= lo.array()).any()) return d;
   d.spec.dims = hi - lo;
@@ -167,7 +162,7 @@ void EntropyGrid::insert_scan(rt::Runtime& runtime, const Frame& frame) {
 }
 
 void EntropyGrid::insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays) {
-  rt::validate_raytrace(rays, rt::RayGrid{Eigen::Vector3f::Zero(), Eigen::Vector3i::Ones(), spec_.resolution_m}, {});
+  rt::validate_raytrace(rays, rt::GridSpec{Eigen::Vector3f::Zero(), Eigen::Vector3i::Ones(), spec_.resolution_m}, {});
   const std::size_t n = rays.ray_count(), groups = rays.origin_count();
   if (n == 0) return;
   group_begin_.assign(rays.group_begin.begin(), rays.group_begin.end());
@@ -177,7 +172,7 @@ void EntropyGrid::insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays) {
   }
   // Each ray as the kernel would prepare it for one dense grid over the bounds (gmmx_rt_prepare):
   // cut at r_max (then a free sample), in cell units of the bounds' frame.
-  const float gx = spec_.origin.x(), gy = spec_.origin.y(), gz = spec_.origin.z();
+  const float gx = spec_.origin_m.x(), gy = spec_.origin_m.y(), gz = spec_.origin_m.z();
   const float inv = 1.0f / spec_.resolution_m;
   const float max_range = config_.sensor.r_max();
   origins_c_.resize(3 * groups);
@@ -263,7 +258,7 @@ bool EntropyGrid::insert_window(rt::Runtime& runtime, std::size_t group_begin, s
   batch.endpoints_m = win_endpoints_;
   batch.occupied = std::span<const std::uint8_t>(occupied_).subspan(r0, r1 - r0);
   batch.group_begin = offsets;
-  const rt::RayGrid window{Eigen::Vector3f::Zero(), dims, 1.0f};
+  const rt::GridSpec window{Eigen::Vector3f::Zero(), dims, 1.0f};
   rt::raytrace_mark(runtime, batch, window, rt::RaytraceOptions{}, marks_);
 
   apply_marks(origin_key_ + K, dims, marks_.data(), marks_.size(), false);

@@ -2,8 +2,8 @@
 // A read-only view of a dense voxel grid (the local occupancy grid), the contract between the
 // mapping side (pipeline/map/local_grid.h) and its consumers (planner, metrics, kernels).
 //
-// Cell (ix, iy, iz) covers [origin + i * res, origin + (i + 1) * res) per axis and is stored at
-// linear index ix + nx * (iy + ny * iz). A cell is unknown until it is first observed; a known
+// The lattice is rt::GridSpec (runtime/grid_types.h: cell (ix, iy, iz) at linear index
+// ix + nx * (iy + ny * iz)). A cell is unknown until it is first observed; a known
 // cell's occupancy is its log-odds l, p = 1 / (1 + exp(-l)).
 
 #include <cmath>
@@ -12,37 +12,12 @@
 
 #include <Eigen/Core>
 
+#include "runtime/grid_types.h"
+
 namespace gmmx {
 
-struct GridSpec {
-  Eigen::Vector3f origin = Eigen::Vector3f::Zero();  ///< world position of the min corner of cell (0,0,0), m
-  Eigen::Vector3i dims = Eigen::Vector3i::Zero();    ///< cells per axis
-  float resolution_m = 0.2f;
-
-  std::size_t cell_count() const {
-    return static_cast<std::size_t>(dims.x()) * static_cast<std::size_t>(dims.y()) * static_cast<std::size_t>(dims.z());
-  }
-  std::size_t linear(int ix, int iy, int iz) const {
-    return static_cast<std::size_t>(ix) +
-           static_cast<std::size_t>(dims.x()) * (static_cast<std::size_t>(iy) + static_cast<std::size_t>(dims.y()) * static_cast<std::size_t>(iz));
-  }
-  /// The inverse of linear(): (ix, iy, iz) of linear index i < cell_count().
-  Eigen::Vector3i cell_coords(std::size_t i) const {
-    const auto nx = static_cast<std::size_t>(dims.x()), ny = static_cast<std::size_t>(dims.y());
-    return {static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny))};
-  }
-  bool in_bounds(int ix, int iy, int iz) const {
-    return ix >= 0 && iy >= 0 && iz >= 0 && ix < dims.x() && iy < dims.y() && iz < dims.z();
-  }
-  /// Cell containing world point p (may be out of bounds).
-  Eigen::Vector3i cell_of(const Eigen::Vector3f& p) const {
-    return ((p - origin) / resolution_m).array().floor().cast<int>();
-  }
-  Eigen::Vector3f center_of(int ix, int iy, int iz) const {
-    return origin + resolution_m * (Eigen::Vector3f(float(ix), float(iy), float(iz)) + Eigen::Vector3f::Constant(0.5f));
-  }
-  Eigen::Vector3f max_corner() const { return origin + resolution_m * dims.cast<float>(); }
-};
+/// The lattice geometry, shared with the ray-tracing and CSQMI kernels.
+using rt::GridSpec;
 
 /// Occupancy classes with OctoMap's convention: occupied iff known and p > occupied_threshold.
 enum class CellClass : std::uint8_t { Unknown = 0, Free = 1, Occupied = 2 };

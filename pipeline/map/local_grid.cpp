@@ -93,18 +93,12 @@ LocalGrid LocalGrid::covering(const Box& box, const LocalGridConfig& config, con
 }
 
 void LocalGrid::update_spec() {
-  spec_.origin = config_.lattice_anchor_m + config_.resolution_m * origin_key_.cast<float>();
+  spec_.origin_m = config_.lattice_anchor_m + config_.resolution_m * origin_key_.cast<float>();
 }
 
-rt::RayGrid LocalGrid::ray_grid() const { return rt::RayGrid{spec_.origin, spec_.dims, spec_.resolution_m}; }
 
 GridView LocalGrid::view() const {
-  GridView v;
-  v.spec = spec_;
-  v.log_odds = log_odds_.data();
-  v.observed = observed_.data();
-  v.occupied_threshold_log_odds = occupied_threshold_;
-  return v;
+  return GridView{spec_, log_odds_.data(), observed_.data(), occupied_threshold_};
 }
 
 Eigen::Vector3i LocalGrid::key_of(const Eigen::Vector3f& p_W) const {
@@ -113,8 +107,8 @@ Eigen::Vector3i LocalGrid::key_of(const Eigen::Vector3f& p_W) const {
 
 Box LocalGrid::world_box(const CellBox& cells) const {
   Box b;
-  b.min = spec_.origin + spec_.resolution_m * cells.lo.cast<float>();
-  b.max = spec_.origin + spec_.resolution_m * cells.hi.cast<float>();
+  b.min = spec_.origin_m + spec_.resolution_m * cells.lo.cast<float>();
+  b.max = spec_.origin_m + spec_.resolution_m * cells.hi.cast<float>();
   return b;
 }
 
@@ -196,7 +190,7 @@ rt::RaytraceStats LocalGrid::insert(rt::Runtime& runtime, const rt::RayBatch& ra
   opt.max_range_m = max_range_m;
   marks_key0_ = origin_key_;
   marks_dims_ = spec_.dims;
-  return rt::raytrace_insert(runtime, rays, ray_grid(), arrays(), params_, opt, marks_);
+  return rt::raytrace_insert(runtime, rays, spec_, arrays(), params_, opt, marks_);
 }
 
 ScanTraversal LocalGrid::last_traversal() const {

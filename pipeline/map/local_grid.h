@@ -69,7 +69,6 @@ class LocalGrid {
   const Eigen::Vector3i& origin_key() const { return origin_key_; }
   /// The local cell of center_W used by the last recenter (dims / 2 in each axis).
   Eigen::Vector3i center_cell() const { return spec_.dims / 2; }
-  rt::RayGrid ray_grid() const;
   const rt::LogOddsParams& log_odds_params() const { return params_; }
   float occupied_threshold_log_odds() const { return occupied_threshold_; }
 

@@ -63,10 +63,10 @@ void SparseLogOddsGrid::clear() {
   known_ = 0;
 }
 
-rt::RayGrid ray_window(const rt::RayBatch& batch, float resolution_m, float max_range_m) {
+rt::GridSpec ray_window(const rt::RayBatch& batch, float resolution_m, float max_range_m) {
   if (!(resolution_m > 0.0f) || !std::isfinite(resolution_m)) throw std::invalid_argument("ray_window: bad resolution");
   Box b = ray_bounds(batch);
-  rt::RayGrid g;
+  rt::GridSpec g;
   g.resolution_m = resolution_m;
   if (batch.ray_count() == 0) {
     g.dims = Eigen::Vector3i::Ones();
@@ -113,7 +113,7 @@ Changeset OgMap::insert_rays(rt::Runtime& runtime, const rt::RayBatch& rays, Loc
   }
   const float res = config_.resolution_m;
   auto process = [&](const rt::RayBatch& batch) {
-    const rt::RayGrid window = ray_window(batch, res, sensor_.r_max());
+    const rt::GridSpec window = ray_window(batch, res, sensor_.r_max());
     if (window.cell_count() > kMaxWindowCells) return false;
     rt::RaytraceOptions opt;
     opt.max_range_m = sensor_.r_max();

@@ -115,6 +115,6 @@ class OgMap {
 /// The dense window (on the world lattice at resolution_m) that covers a batch's rays after
 /// max_range_m clipping (max_range_m <= 0: no clipping), with one cell of margin; used to trace
 /// into sparse or bounded stores. dims are at least 1.
-rt::RayGrid ray_window(const rt::RayBatch& batch, float resolution_m, float max_range_m);
+rt::GridSpec ray_window(const rt::RayBatch& batch, float resolution_m, float max_range_m);
 
 }  // namespace gmmx

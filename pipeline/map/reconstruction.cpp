@@ -104,7 +104,7 @@ ReconstructionStats trace_sources(rt::Runtime& runtime, std::span<const TraceSou
     params.hit = params.clamp_max;
     params.miss = params.clamp_min;
   }
-  const rt::RaytraceStats rs = rt::raytrace_insert_samples(runtime, rays, grid.ray_grid(), grid.arrays(), params, ro);
+  const rt::RaytraceStats rs = rt::raytrace_insert_samples(runtime, rays, grid.spec(), grid.arrays(), params, ro);
   stats.cells_free = rs.cells_free;
   stats.cells_occupied = rs.cells_occupied;
   return stats;
@@ -142,7 +142,7 @@ ReconstructionStats reconstruct_region(rt::Runtime& runtime, const GmmMap& map, 
   options.validate();
   if (map.empty()) return {};
   Box world;
-  world.min = grid.spec().origin;
+  world.min = grid.spec().origin_m;
   world.max = grid.spec().max_corner();
   const Box boxes[] = {world};
   const Submap sm = map.submap(runtime, boxes);

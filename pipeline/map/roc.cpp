@@ -90,7 +90,7 @@ OccupancyAuc occupancy_auc(const GridView& reference, const GridView& predicted)
   const GridSpec& a = reference.spec;
   const GridSpec& b = predicted.spec;
   const float tol = 1e-4f * a.resolution_m;  // float rounding of lattice origins
-  if (a.dims != b.dims || a.resolution_m != b.resolution_m || ((a.origin - b.origin).cwiseAbs().array() > tol).any()) {
+  if (a.dims != b.dims || a.resolution_m != b.resolution_m || ((a.origin_m - b.origin_m).cwiseAbs().array() > tol).any()) {
     throw std::invalid_argument("occupancy_auc: reference and predicted grids differ in origin, dims or resolution");
   }
   std::vector<float> p(a.cell_count());

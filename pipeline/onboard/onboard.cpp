@@ -254,8 +254,8 @@ bool Onboard::merge_keyframe(Keyframe keyframe) {
   // Its samples lie within r_max of its origin (free ones at r_max): insert it where they can reach
   // the grid.
   const GridSpec& spec = local_.spec();
-  const Eigen::Vector3f lo = spec.origin;
-  const Eigen::Vector3f hi = spec.origin + spec.resolution_m * spec.dims.cast<float>();
+  const Eigen::Vector3f lo = spec.origin_m;
+  const Eigen::Vector3f hi = spec.origin_m + spec.resolution_m * spec.dims.cast<float>();
   const Eigen::Vector3f origin = keyframe.T_W_S.translation().cast<float>();
   const Eigen::Vector3f gap = (lo - origin).cwiseMax(origin - hi).cwiseMax(0.0f);
   if (gap.norm() <= cfg_.sensor.r_max() + spec.resolution_m) {

@@ -71,7 +71,7 @@ void FrontierMemory::reset(const Box& bounds) {
     throw std::invalid_argument("FrontierMemory::reset: the bounds need more than 2^20 cells along an axis at " +
                                 std::to_string(config_.resolution_m) + " m");
   bounds_ = bounds;
-  spec_.origin = region.min;
+  spec_.origin_m = region.min;
   spec_.resolution_m = res;
   spec_.dims = cells.cast<int>().cwiseMax(1);
   blocks_.clear();

@@ -235,8 +235,7 @@ PlanResult Planner::plan(const GridView& grid, const Box& bounds, const State& s
         endpoints.push_back(0.0f);
       }
       const std::size_t cells = grid.spec.cell_count();
-      const rt::CsqmiGrid cg{{grid.log_odds, cells}, {grid.observed, cells}, grid.spec.dims, grid.spec.origin,
-                             grid.spec.resolution_m};
+      const rt::CsqmiGrid cg{grid.spec, {grid.log_odds, cells}, {grid.observed, cells}};
       std::vector<double> info(feasible.size());
       if (!goal_ && !nearest_frontier) rt::csqmi(runtime_, cg, config_.csqmi_params(sensor_), endpoints, beams_, info);
       for (std::size_t k = 0; k < feasible.size(); ++k) result.scores[feasible[k]].information_nats = info[k];

@@ -33,7 +33,7 @@ MeshVoxels::MeshVoxels(const TriangleMesh& mesh, const Box& box, float resolutio
   if (box.empty() || !(resolution_m > 0.0f) || !std::isfinite(resolution_m) || !box.min.allFinite() ||
       !box.max.allFinite())
     throw std::invalid_argument("MeshVoxels: need a non-empty finite box and a positive resolution");
-  spec_.origin = box.min;
+  spec_.origin_m = box.min;
   spec_.resolution_m = resolution_m;
   const Eigen::Vector3f n = (box.size() / resolution_m).array().ceil();
   if (n.cast<double>().prod() > double(1u << 31))

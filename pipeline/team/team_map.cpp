@@ -49,7 +49,7 @@ std::uint64_t grid_digest(const LocalGrid& grid) {
   };
   const GridSpec& s = grid.spec();
   mix(s.dims.data(), sizeof(int) * 3);
-  mix(s.origin.data(), sizeof(float) * 3);
+  mix(s.origin_m.data(), sizeof(float) * 3);
   mix(&s.resolution_m, sizeof(float));
   mix(grid.log_odds().data(), grid.log_odds().size_bytes());
   mix(grid.observed().data(), grid.observed().size_bytes());

@@ -360,7 +360,7 @@ PYBIND11_MODULE(_gmmx, m) {
                              "1 where the cell was observed, shape (nx, ny, nz), uint8, a view.")
       .def_property_readonly("origin", [](const Occupancy& o) {
         const auto& s = o.grid.spec();
-        return std::vector<float>{s.origin.x(), s.origin.y(), s.origin.z()};
+        return std::vector<float>{s.origin_m.x(), s.origin_m.y(), s.origin_m.z()};
       }, "World position of the min corner of cell (0, 0, 0), metres.")
       .def_property_readonly("resolution", [](const Occupancy& o) { return o.grid.spec().resolution_m; }, "Cell edge, metres.")
       .def_property_readonly("occupied_threshold_log_odds", [](const Occupancy& o) { return o.grid.occupied_threshold_log_odds(); })

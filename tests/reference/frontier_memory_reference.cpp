@@ -25,7 +25,7 @@ void DenseFrontierMemory::reset(const Box& bounds) {
     throw std::invalid_argument("DenseFrontierMemory::reset: the bounds need more than 64 M cells at " +
                                 std::to_string(config_.resolution_m) + " m");
   bounds_ = bounds;
-  spec_.origin = region.min;
+  spec_.origin_m = region.min;
   spec_.resolution_m = res;
   spec_.dims = cells.cast<int>().cwiseMax(1);
   state_.assign(spec_.cell_count(), kUnknown);

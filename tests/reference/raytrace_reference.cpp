@@ -32,7 +32,7 @@ void clip(const Eigen::Vector3d& s, const Eigen::Vector3d& d, const Eigen::Vecto
 
 }  // namespace
 
-RayMarks raytrace_marks(const rt::RayBatch& batch, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+RayMarks raytrace_marks(const rt::RayBatch& batch, const rt::GridSpec& grid, std::span<const rt::CellBox> boxes,
                         double max_range_m, double eps_cells) {
   const std::size_t cells = grid.cell_count();
   RayMarks out{std::vector<std::uint8_t>(cells, 0), std::vector<std::uint8_t>(cells, 0)};

@@ -27,7 +27,7 @@ struct RayMarks {
 
 /// Marks of a batch (same semantics as rt::raytrace_mark: max range cut, boxes clipped to the grid,
 /// empty boxes = whole grid), OR-ed over rays.
-RayMarks raytrace_marks(const rt::RayBatch& batch, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+RayMarks raytrace_marks(const rt::RayBatch& batch, const rt::GridSpec& grid, std::span<const rt::CellBox> boxes,
                         double max_range_m, double eps_cells);
 
 /// Applies a per-cell mark array with the inverse sensor model (occupied wins, prior 0, clamped), in

@@ -17,7 +17,7 @@ struct TestGrid {
   std::vector<std::uint8_t> observed;
   TestGrid(const Eigen::Vector3i& dims, const Eigen::Vector3f& origin, float res) {
     spec.dims = dims;
-    spec.origin = origin;
+    spec.origin_m = origin;
     spec.resolution_m = res;
     log_odds.assign(spec.cell_count(), 0.0f);
     observed.assign(spec.cell_count(), 0);
@@ -39,14 +39,8 @@ struct TestGrid {
   void fill(CellClass c) {
     for (std::size_t i = 0; i < spec.cell_count(); ++i) set(i, c);
   }
-  GridView view() const {
-    GridView v;
-    v.spec = spec;
-    v.log_odds = log_odds.data();
-    v.observed = observed.data();
-    return v;
-  }
-  Box box() const { return {spec.origin, spec.max_corner()}; }
+  GridView view() const { return GridView{.spec = spec, .log_odds = log_odds.data(), .observed = observed.data()}; }
+  Box box() const { return {spec.origin_m, spec.max_corner()}; }
 };
 
 }  // namespace gmmx
