@@ -28,6 +28,17 @@
 
 #define GMMX_EM_CONST_STRIDE 10
 #define GMMX_EM_STAT_STRIDE 10
+/* Parameters of a component after an M-step (double; the device EM loop's result, runtime/em_step.h):
+ * [0] weight pi, [1..3] mean (window-local, m), [4..9] covariance xx xy xz yy yz zz (m^2). */
+#define GMMX_EM_PARAM_STRIDE 10
+/* Per-window state of the device EM loop: M-steps done, converged, still running. */
+#define GMMX_EM_STATE_STRIDE 4
+#define GMMX_EM_STATE_ITERATIONS 0
+#define GMMX_EM_STATE_CONVERGED 1
+#define GMMX_EM_STATE_RUNNING 2
+/* scikit-learn adds 10 double epsilons (2^-52) to every responsibility sum nk, so a component that
+ * lost all its points keeps a finite mean and a positive weight. */
+#define GMMX_EM_NK_EPSILON (10.0 * 2.220446049250313080847263336181640625e-16)
 /* Floor of a component's log-probability term: keeps max-shifted log-sum-exp finite (and the
  * responsibilities uniform) even if every Mahalanobis distance of a point overflows float. */
 #define GMMX_EM_LOG_PROB_FLOOR (-1.0e30f)

@@ -20,6 +20,11 @@ namespace detail {
 // runtime/em_step_cl.cpp
 void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float> constants,
                     std::span<const std::uint32_t> active, EmStatistics& out);
+// runtime/em_step_cl.cpp: em_fit's device loop; params (GMMX_EM_PARAM_STRIDE per component), state
+// (GMMX_EM_STATE_STRIDE per window) and mean_ll (per window) hold the active windows' results.
+void em_fit_opencl(ClContext& ctx, const EmBatch& batch, std::span<const std::uint32_t> active, int max_iter,
+                   std::span<const float> constants, const EmMStepRule& rule, std::vector<double>& params,
+                   std::vector<std::uint32_t>& state, std::vector<double>& mean_ll);
 }  // namespace detail
 #endif
 
@@ -190,11 +195,56 @@ void em_fit_batched(Runtime& runtime, const EmBatch& batch, std::vector<std::uin
   }
 }
 
+/// em_fit's device loop: every window initialised in parallel and prepared once on the host, then
+/// the whole loop on the device; each window's result goes to device.finish. If the device fails,
+/// the runtime falls back and the CPU body runs the host steps from the start.
+void em_fit_device(Runtime& runtime, const EmBatch& batch, std::vector<std::uint32_t>& active, int max_iter,
+                   std::span<const float> constants, const EmWindowSteps& steps, const EmDeviceLoop& device) {
+  {
+    ScopedTimer timer(&runtime.profiler(), "fit.init");
+    runtime.threads().run([&] {
+      tbb::parallel_for(std::size_t{0}, active.size(), [&](std::size_t i) {
+        steps.initialise(active[i]);
+        steps.prepare(active[i]);
+      });
+    });
+  }
+  ScopedTimer em_timer(&runtime.profiler(), "fit.em");
+  std::vector<double> params, mean_ll;
+  std::vector<std::uint32_t> state;
+  bool on_device = false;
+  runtime.dispatch(
+      "em_fit",
+      [&](ClContext& ctx) {
+#ifdef GMMX_HAVE_OPENCL
+        detail::em_fit_opencl(ctx, batch, active, max_iter, constants, device.rule, params, state, mean_ll);
+        on_device = true;
+#else
+        (void)ctx;
+        throw std::runtime_error("built without OpenCL");
+#endif
+      },
+      [&](const ThreadBudget&) { em_fit_cpu_tasks(runtime, batch, active, max_iter, constants, steps); });
+  if (!on_device) return;
+  for (const std::uint32_t w : active) {
+    const auto& win = batch.windows[w];
+    const std::uint32_t* st = state.data() + std::size_t{w} * GMMX_EM_STATE_STRIDE;
+    EmWindowResult r;
+    r.iterations = static_cast<int>(st[GMMX_EM_STATE_ITERATIONS]);
+    r.converged = st[GMMX_EM_STATE_CONVERGED] != 0;
+    r.mean_log_likelihood = mean_ll[w];
+    r.parameters = std::span<const double>(params).subspan(std::size_t{win.component_offset} * GMMX_EM_PARAM_STRIDE,
+                                                           std::size_t{win.component_count} * GMMX_EM_PARAM_STRIDE);
+    device.finish(w, r);
+  }
+}
+
 }  // namespace
 
 void em_fit(Runtime& runtime, const EmBatch& batch, std::span<const std::uint32_t> windows, int max_iter,
-            std::span<const float> constants, const EmWindowSteps& steps) {
+            std::span<const float> constants, const EmWindowSteps& steps, const EmDeviceLoop* device) {
   validate_em_batch(batch);
+  if (max_iter < 1) throw std::invalid_argument("em_fit: max_iter must be >= 1");
   std::vector<std::uint32_t> active(windows.begin(), windows.end());
   std::vector<char> seen(batch.windows.size(), 0);
   for (const std::uint32_t w : active) {
@@ -205,6 +255,8 @@ void em_fit(Runtime& runtime, const EmBatch& batch, std::span<const std::uint32_
   if (runtime.backend() == BackendKind::Cpu) {
     ScopedTimer em_timer(&runtime.profiler(), "fit.em");
     em_fit_cpu_tasks(runtime, batch, active, max_iter, constants, steps);
+  } else if (const auto info = runtime.device(); device && info && info->fp64) {
+    em_fit_device(runtime, batch, active, max_iter, constants, steps, *device);
   } else {
     em_fit_batched(runtime, batch, active, max_iter, constants, steps);
   }

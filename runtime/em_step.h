@@ -17,8 +17,11 @@
 // reduced in double in a fixed order, so results do not depend on the thread count or work-group
 // scheduling (deterministic on each backend).
 //
-// em_fit runs the EM loop of a batch to convergence with the caller's host steps: on the CPU each
-// window's loop is one task (EmCpuWindows: the same computation one window at a time, bit-identical).
+// em_fit runs the EM loop of a batch to convergence. On the CPU each window's loop is one task with
+// the caller's host steps (EmCpuWindows: the same computation one window at a time, bit-identical).
+// On an OpenCL device with fp64, given the M-step as data (EmDeviceLoop), the whole loop runs on the
+// device (kernels/em_step.cl em_fit_estep, em_fit_mstep) and only each window's final parameters
+// and iteration count come back; otherwise one em_step launch per iteration and host M-steps.
 
 #include <cstdint>
 #include <functional>
@@ -79,6 +82,34 @@ struct EmWindowSteps {
   std::function<bool(std::uint32_t w, int iteration, const EmStatistics& stats)> m_step;
 };
 
+/// The M-step and convergence test of the host steps, as data, for em_fit's device loop: Eqs.
+/// (2)-(4) from the statistics about the E-step's float means, nk = max(0, sum r) + 10 eps
+/// (GMMX_EM_NK_EPSILON), reg_covar added to the covariance diagonal, a covariance whose Cholesky
+/// factorisation fails or whose diagonal is below floor = max(reg_covar, 1e-12) clamped to
+/// eigenvalues >= floor; weights nk / sum nk; converged once the mean log-likelihood per point
+/// changes by less than tol (never when fixed_iterations). The CPU body runs the host steps, which
+/// must implement the same M-step: the two agree within float tolerances.
+struct EmMStepRule {
+  double reg_covar = 1e-6;
+  double tol = 1e-3;
+  bool fixed_iterations = false;
+};
+
+/// One window's result of the device loop.
+struct EmWindowResult {
+  int iterations = 0;                ///< M-steps done
+  bool converged = false;
+  double mean_log_likelihood = 0.0;  ///< of the last E-step, nats per point
+  std::span<const double> parameters;  ///< GMMX_EM_PARAM_STRIDE per component (kernels/em_step.h), window-local
+};
+
+/// What a backend needs to run the whole loop itself: the M-step, and where each window's result
+/// goes (instead of m_step; finish is called once per window, possibly concurrently).
+struct EmDeviceLoop {
+  EmMStepRule rule;
+  std::function<void(std::uint32_t w, const EmWindowResult& result)> finish;
+};
+
 /// Fits the listed windows of the batch (each at most once, with points) to convergence: for each,
 /// initialise, then up to max_iter times prepare, E-step and statistics (em_step), m_step, until
 /// m_step returns false. constants is the array prepare writes (batch.component_count() *
@@ -86,10 +117,14 @@ struct EmWindowSteps {
 /// - CPU: each window's initialisation and whole EM loop is one task (EmCpuWindows), largest
 ///   windows first from a shared queue, so there is no barrier per iteration and a converged
 ///   window frees its thread at once;
-/// - OpenCL: the windows are initialised in parallel, then one em_step launch per iteration
-///   covers every window still running.
+/// - OpenCL with device (and fp64): the windows are initialised in parallel and prepared once;
+///   then E-steps, M-steps (device->rule) and convergence tests run on the device until every
+///   window has converged or done max_iter, and device->finish receives each window's result;
+///   m_step is not called. If the device fails, the CPU body runs the host steps from initialise;
+/// - OpenCL otherwise: the windows are initialised in parallel, then one em_step launch per
+///   iteration covers every window still running.
 void em_fit(Runtime& runtime, const EmBatch& batch, std::span<const std::uint32_t> windows, int max_iter,
-            std::span<const float> constants, const EmWindowSteps& steps);
+            std::span<const float> constants, const EmWindowSteps& steps, const EmDeviceLoop* device = nullptr);
 
 /// The CPU fallback of em_step one window at a time, for running each window's whole EM loop as one
 /// parallel task (em_fit on the CPU backend). The statistics are bit-identical to em_step's on the

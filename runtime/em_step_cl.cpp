@@ -1,9 +1,13 @@
 // Windowed EM kernel: OpenCL host code (kernels/em_step.cl). The batch's points and windows are
-// uploaded once and kept with the batch; per call only the constants and the group table go up and
-// the float partials of every work-group come back, reduced here in double in group order.
+// uploaded once and kept with the batch. em_step: per call only the constants and the group table
+// go up and the float partials of every work-group come back, reduced here in double in group
+// order. em_fit's device loop: the initial constants go up once, E-step and M-step kernels run per
+// iteration on the device, and only the windows' states (every few iterations, to stop once all
+// have converged) and their final parameters come back.
 #ifdef GMMX_HAVE_OPENCL
 #include <algorithm>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
@@ -151,6 +155,108 @@ void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float>
       const std::size_t n = std::size_t{w.component_count} * GMMX_EM_STAT_STRIDE;
       for (std::size_t i = 0; i < n; ++i) dst[i] += static_cast<double>(src[i]);
     }
+  } catch (const cl::Error& e) {
+    throw_cl_error(e);
+  }
+}
+
+namespace {
+
+/// Iterations enqueued between two reads of the windows' states: the loop stops at most this many
+/// (empty) iterations after the last window converged, and the host waits once per chunk.
+constexpr int kIterationsPerCheck = 8;
+
+/// The device loop's buffers, sized for one fit.
+struct ClFitBuffers {
+  cl::Buffer constants, groups, fit, partials, ll_partials, params, factors, state, log_likelihood;
+};
+
+}  // namespace
+
+void em_fit_opencl(ClContext& ctx, const EmBatch& batch, std::span<const std::uint32_t> active, int max_iter,
+                   std::span<const float> constants, const EmMStepRule& rule, std::vector<double>& params,
+                   std::vector<std::uint32_t>& state, std::vector<double>& mean_ll) {
+  auto lock = ctx.lock();
+  try {
+    ClEmState& st = state_for(ctx, batch);
+    const cl::Context& c = ctx.context();
+    const auto& q = ctx.queue();
+    cl::Kernel estep = ctx.kernel("em_step.cl", "em_fit_estep");
+    cl::Kernel mstep = ctx.kernel("em_step.cl", "em_fit_mstep");
+    const auto B = static_cast<std::uint32_t>(
+        std::min<std::size_t>(st.local_size, estep.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(ctx.device())));
+    // Group table as em_step's; fit table: window, first group, group count, first partial.
+    std::vector<cl_uint> groups, fit;
+    std::size_t partial_floats = 0;
+    for (const std::uint32_t wi : active) {
+      const auto& w = batch.windows[wi];
+      fit.insert(fit.end(), {wi, static_cast<cl_uint>(groups.size() / 4), (w.point_count + B - 1) / B,
+                             static_cast<cl_uint>(partial_floats)});
+      for (std::uint32_t s = 0; s < w.point_count; s += B) {
+        groups.insert(groups.end(), {wi, s, std::min(B, w.point_count - s), static_cast<cl_uint>(partial_floats)});
+        partial_floats += std::size_t{w.component_count} * GMMX_EM_STAT_STRIDE;
+      }
+    }
+    const std::size_t n_groups = groups.size() / 4, n_fit = active.size();
+    if (partial_floats > 0xffffffffu) throw std::runtime_error("em_fit: partials exceed 2^32 floats");
+    const std::size_t components = batch.component_count(), windows = batch.windows.size();
+    state.assign(windows * GMMX_EM_STATE_STRIDE, 0);
+    for (const std::uint32_t wi : active) state[std::size_t{wi} * GMMX_EM_STATE_STRIDE + GMMX_EM_STATE_RUNNING] = 1;
+    params.assign(components * GMMX_EM_PARAM_STRIDE, 0.0);
+    mean_ll.assign(windows, -std::numeric_limits<double>::infinity());
+    if (n_groups == 0) return;
+
+    auto buffer = [&](std::size_t bytes, cl_mem_flags flags) { return cl::Buffer(c, flags, std::max<std::size_t>(bytes, 16)); };
+    ClFitBuffers b;
+    b.constants = buffer(constants.size_bytes(), CL_MEM_READ_WRITE);
+    b.groups = buffer(groups.size() * sizeof(cl_uint), CL_MEM_READ_ONLY);
+    b.fit = buffer(fit.size() * sizeof(cl_uint), CL_MEM_READ_ONLY);
+    b.partials = buffer(partial_floats * sizeof(float), CL_MEM_READ_WRITE);
+    b.ll_partials = buffer(n_groups * sizeof(float), CL_MEM_READ_WRITE);
+    b.params = buffer(params.size() * sizeof(double), CL_MEM_READ_WRITE);
+    b.factors = buffer(components * 6 * sizeof(double), CL_MEM_READ_WRITE);
+    b.state = buffer(state.size() * sizeof(cl_uint), CL_MEM_READ_WRITE);
+    b.log_likelihood = buffer(mean_ll.size() * sizeof(double), CL_MEM_READ_WRITE);
+    q.enqueueWriteBuffer(b.constants, CL_FALSE, 0, constants.size_bytes(), constants.data());
+    q.enqueueWriteBuffer(b.groups, CL_FALSE, 0, groups.size() * sizeof(cl_uint), groups.data());
+    q.enqueueWriteBuffer(b.fit, CL_FALSE, 0, fit.size() * sizeof(cl_uint), fit.data());
+    q.enqueueWriteBuffer(b.state, CL_FALSE, 0, state.size() * sizeof(cl_uint), state.data());
+    q.enqueueWriteBuffer(b.log_likelihood, CL_FALSE, 0, mean_ll.size() * sizeof(double), mean_ll.data());
+
+    const std::size_t max_m = std::max<std::uint32_t>(1, batch.max_components());
+    cl_uint a = 0;
+    for (const cl::Buffer* arg : {&st.x, &st.y, &st.z, &st.windows, &st.centres, &b.constants, &b.groups, &b.partials,
+                                  &b.ll_partials})
+      estep.setArg(a++, *arg);
+    estep.setArg(a++, cl::Local(std::size_t{B} * max_m * sizeof(float)));
+    estep.setArg(a++, cl::Local(3 * std::size_t{B} * sizeof(float)));
+    estep.setArg(a++, cl::Local(std::size_t{B} * sizeof(float)));
+    estep.setArg(a++, b.state);
+    a = 0;
+    for (const cl::Buffer* arg : {&st.windows, &b.fit, &b.partials, &b.ll_partials, &b.constants, &b.params, &b.factors,
+                                  &b.state, &b.log_likelihood})
+      mstep.setArg(a++, *arg);
+    mstep.setArg(a++, static_cast<cl_uint>(n_fit));
+    const cl_uint it_arg = a++;
+    mstep.setArg(a++, static_cast<cl_uint>(rule.fixed_iterations ? 1 : 0));
+    mstep.setArg(a++, rule.reg_covar);
+    mstep.setArg(a++, std::max(rule.reg_covar, 1e-12));
+    mstep.setArg(a++, rule.tol);
+
+    for (int it = 1; it <= max_iter; ++it) {
+      q.enqueueNDRangeKernel(estep, cl::NullRange, cl::NDRange(n_groups * B), cl::NDRange(B));
+      mstep.setArg(it_arg, static_cast<cl_uint>(it));
+      q.enqueueNDRangeKernel(mstep, cl::NullRange, cl::NDRange(n_fit), cl::NullRange);
+      if (it % kIterationsPerCheck != 0 && it != max_iter) continue;
+      q.enqueueReadBuffer(b.state, CL_TRUE, 0, state.size() * sizeof(cl_uint), state.data());
+      bool running = false;
+      for (const std::uint32_t wi : active)
+        running |= state[std::size_t{wi} * GMMX_EM_STATE_STRIDE + GMMX_EM_STATE_RUNNING] != 0;
+      if (!running) break;
+    }
+    q.enqueueReadBuffer(b.params, CL_FALSE, 0, params.size() * sizeof(double), params.data());
+    q.enqueueReadBuffer(b.log_likelihood, CL_FALSE, 0, mean_ll.size() * sizeof(double), mean_ll.data());
+    q.finish();
   } catch (const cl::Error& e) {
     throw_cl_error(e);
   }

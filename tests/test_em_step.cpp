@@ -1,8 +1,11 @@
 // The windowed EM kernel (runtime/em_step.h) on every backend against the double-precision
 // reference E-step (tests/reference/em_reference.h), and the EM loop (pipeline/mapping/em_fit.h)
 // against the reference EM for the same initialisation and iteration count.
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -143,6 +146,27 @@ std::vector<TestWindow> test_windows(const Eigen::Vector3d& offset) {
           make_window(5, 640, 10, offset - Eigen::Vector3d(3, 3, 0))};
 }
 
+/// The test windows' points back to back as fit_windows takes them.
+mapping::WindowedPoints windowed_points(const std::vector<TestWindow>& ws) {
+  mapping::WindowedPoints wp;
+  wp.offsets.push_back(0);
+  Eigen::Index total = 0;
+  for (const auto& w : ws) total += w.points.cols();
+  wp.points.resize(3, total);
+  for (const auto& w : ws) {
+    wp.points.middleCols(static_cast<Eigen::Index>(wp.offsets.back()), w.points.cols()) = w.points;
+    wp.offsets.push_back(wp.offsets.back() + static_cast<std::size_t>(w.points.cols()));
+  }
+  return wp;
+}
+
+/// The test windows' perturbed mixtures, as fit_windows' init.
+std::vector<WindowGmm> initial_mixtures(const std::vector<TestWindow>& ws) {
+  std::vector<WindowGmm> init;
+  for (const auto& w : ws) init.push_back(w.gmm);
+  return init;
+}
+
 class EmStepParity : public ::testing::TestWithParam<test::BackendCase> {};
 
 void expect_stats_match(const Built& b, const std::vector<TestWindow>& ws, const rt::EmStatistics& st) {
@@ -173,9 +197,10 @@ void expect_stats_match(const Built& b, const std::vector<TestWindow>& ws, const
   }
 }
 
-TEST_P(EmStepParity, StatisticsMatchReferenceEStep) {
-  rt::Runtime runtime(GetParam().options);
-  const auto ws = test_windows(Eigen::Vector3d(10, -20, 1));
+/// One em_step over every test window around offset, against the reference E-step.
+void expect_em_step_matches_reference(const rt::RuntimeOptions& options, const Eigen::Vector3d& offset) {
+  rt::Runtime runtime(options);
+  const auto ws = test_windows(offset);
   const Built b = build(ws);
   rt::EmStatistics st;
   const std::vector<std::uint32_t> active = {0, 1, 2, 3, 4};
@@ -183,16 +208,14 @@ TEST_P(EmStepParity, StatisticsMatchReferenceEStep) {
   expect_stats_match(b, ws, st);
 }
 
+TEST_P(EmStepParity, StatisticsMatchReferenceEStep) {
+  expect_em_step_matches_reference(GetParam().options, Eigen::Vector3d(10, -20, 1));
+}
+
 TEST_P(EmStepParity, FarFromOriginKeepsAccuracy) {
   // 1e5 m from the origin, float spacing is 8 mm: the window-centre shift keeps statistics exact
   // relative to the points as stored.
-  rt::Runtime runtime(GetParam().options);
-  const auto ws = test_windows(Eigen::Vector3d(1e5, -1e5, 30));
-  const Built b = build(ws);
-  rt::EmStatistics st;
-  const std::vector<std::uint32_t> active = {0, 1, 2, 3, 4};
-  rt::em_step(runtime, b.batch, b.constants, active, st);
-  expect_stats_match(b, ws, st);
+  expect_em_step_matches_reference(GetParam().options, Eigen::Vector3d(1e5, -1e5, 30));
 }
 
 TEST_P(EmStepParity, InactiveWindowsAreLeftAlone) {
@@ -261,17 +284,8 @@ TEST_P(EmStepParity, EmFitRunsEachWindowsStepsUntilItsMStepStops) {
 TEST_P(EmStepParity, FitMatchesReferenceEmForSameInitAndIterations) {
   rt::Runtime runtime(GetParam().options);
   const auto ws = test_windows(Eigen::Vector3d(3, 4, -1));
-  mapping::WindowedPoints wp;
-  wp.offsets.push_back(0);
-  std::vector<WindowGmm> init;
-  Eigen::Index total = 0;
-  for (const auto& w : ws) total += w.points.cols();
-  wp.points.resize(3, total);
-  for (const auto& w : ws) {
-    wp.points.middleCols(static_cast<Eigen::Index>(wp.offsets.back()), w.points.cols()) = w.points;
-    wp.offsets.push_back(wp.offsets.back() + static_cast<std::size_t>(w.points.cols()));
-    init.push_back(w.gmm);
-  }
+  const mapping::WindowedPoints wp = windowed_points(ws);
+  const std::vector<WindowGmm> init = initial_mixtures(ws);
   mapping::EmConfig cfg;
   cfg.max_iter = 20;
   cfg.reg_covar = 1e-6;
@@ -305,6 +319,55 @@ TEST_P(EmStepParity, ConvergedIterationCountMatchesReference) {
   ASSERT_TRUE(ref.converged);
   EXPECT_TRUE(fits[0].converged);
   EXPECT_EQ(fits[0].iterations, ref.iterations);
+}
+
+TEST_P(EmStepParity, DeviceLoopStopsEachWindowWhereTheCpuBodyStops) {
+  // On OpenCL with fp64 the whole loop runs on the device (rt::EmDeviceLoop); the CPU body's host
+  // steps are the reference: every window stops at the same iteration with the same convergence
+  // flag, its parameters within the tolerances of the fits against the double reference.
+  rt::Runtime runtime(GetParam().options);
+  rt::Runtime cpu(test::cpu_options(2));
+  const auto ws = test_windows(Eigen::Vector3d(-4, 2, 1));
+  const mapping::WindowedPoints wp = windowed_points(ws);
+  const std::vector<WindowGmm> init = initial_mixtures(ws);
+  for (const int max_iter : {100, 3}) {
+    mapping::EmConfig cfg;  // tol 1e-3
+    cfg.max_iter = max_iter;
+    runtime.profiler().reset();
+    const auto got = mapping::fit_windows(runtime, wp, 10, cfg, &init);
+    const auto ref = mapping::fit_windows(cpu, wp, 10, cfg, &init);
+    ASSERT_EQ(got.size(), ref.size());
+    std::set<int> stops;
+    int converged = 0;
+    for (std::size_t w = 0; w < ref.size(); ++w) {
+      const std::string where = "max_iter " + std::to_string(max_iter) + " window " + std::to_string(w);
+      EXPECT_EQ(got[w].iterations, ref[w].iterations) << where;
+      EXPECT_EQ(got[w].converged, ref[w].converged) << where;
+      EXPECT_NEAR(got[w].mean_log_likelihood, ref[w].mean_log_likelihood,
+                  kFitMeanLogLikRelTol * std::abs(ref[w].mean_log_likelihood))
+          << where;
+      ASSERT_EQ(got[w].gmm.size(), ref[w].gmm.size()) << where;
+      for (std::size_t k = 0; k < ref[w].gmm.size(); ++k) {
+        EXPECT_NEAR(got[w].gmm.weights[k], ref[w].gmm.weights[k], kFitWeightAbsTol) << where << "/" << k;
+        EXPECT_LT((got[w].gmm.means[k] - ref[w].gmm.means[k]).cwiseAbs().maxCoeff(), kFitMeanAbsTol_m) << where << "/" << k;
+        EXPECT_LE((got[w].gmm.covariances[k] - ref[w].gmm.covariances[k]).cwiseAbs().maxCoeff(),
+                  kFitCovRelTol * ref[w].gmm.covariances[k].cwiseAbs().maxCoeff())
+            << where << "/" << k;
+      }
+      stops.insert(ref[w].iterations);
+      converged += ref[w].converged ? 1 : 0;
+    }
+    // The case exercises per-window stopping: windows stop at different iterations.
+    EXPECT_GE(stops.size(), 2u) << "max_iter " << max_iter;
+    if (max_iter == 100) EXPECT_EQ(converged, static_cast<int>(ref.size()));
+    if (max_iter == 3) EXPECT_LT(converged, static_cast<int>(ref.size()));
+    const auto device = runtime.device();
+    if (runtime.backend() == rt::BackendKind::OpenCL && device && device->fp64) {
+      const auto stats = runtime.profiler().stats();
+      EXPECT_TRUE(std::any_of(stats.begin(), stats.end(), [](const auto& st) { return st.name == "em_fit"; }))
+          << "the fit did not run the device loop";
+    }
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, EmStepParity, ::testing::ValuesIn(test::backend_cases()), test::backend_case_name);

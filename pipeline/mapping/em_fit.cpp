@@ -394,6 +394,21 @@ class WindowEm {
     return true;
   }
 
+  /// Window w's result when the whole loop ran on the device (rt::EmDeviceLoop): its last M-step's
+  /// parameters, iterations and convergence, as m_step leaves them.
+  void finish(std::uint32_t w, const rt::EmWindowResult& r) {
+    WindowGmm& g = params_[w];
+    for (std::size_t k = 0; k < g.size(); ++k) {
+      const double* p = r.parameters.data() + k * GMMX_EM_PARAM_STRIDE;
+      g.weights[k] = p[0];
+      g.means[k] = Eigen::Vector3d(p[1], p[2], p[3]);
+      g.covariances[k] << p[4], p[5], p[6], p[5], p[7], p[8], p[6], p[8], p[9];
+    }
+    fits_[w].iterations = r.iterations;
+    fits_[w].converged = r.converged;
+    fits_[w].mean_log_likelihood = r.mean_log_likelihood;
+  }
+
   /// The fits, parameters back in the points' frame.
   std::vector<WindowFit> take_fits() {
     for (std::size_t w = 0; w < fits_.size(); ++w) {
@@ -431,7 +446,9 @@ std::vector<WindowFit> fit_windows(rt::Runtime& runtime, const WindowedPoints& w
     if (packed.batch.windows[w].point_count > 0) active.push_back(static_cast<std::uint32_t>(w));
   const rt::EmWindowSteps steps{[&](std::uint32_t w) { em.initialise(w); }, [&](std::uint32_t w) { em.prepare(w); },
                                 [&](std::uint32_t w, int it, const rt::EmStatistics& s) { return em.m_step(w, it, s); }};
-  rt::em_fit(runtime, packed.batch, active, config.max_iter, em.constants(), steps);
+  const rt::EmDeviceLoop device{{config.reg_covar, config.tol, fixed_iterations},
+                                [&](std::uint32_t w, const rt::EmWindowResult& r) { em.finish(w, r); }};
+  rt::em_fit(runtime, packed.batch, active, config.max_iter, em.constants(), steps, &device);
   return em.take_fits();
 }
 
