@@ -49,13 +49,17 @@ const Scene* scene(const std::string& name) {
   return cache.emplace(name, std::move(s)).first->second.get();
 }
 
+/// scene(name), or nullptr after marking the benchmark skipped.
+const Scene* scene_or_skip(benchmark::State& state, const std::string& name) {
+  const Scene* s = scene(name);
+  if (!s) state.SkipWithError(("../shared/data for world '" + name + "' is absent; skipping").c_str());
+  return s;
+}
+
 /// `tiled`: trace in the lidar's trace order (16-azimuth tiles of one ring) instead of scan order.
 void BM_Cast(benchmark::State& state, const std::string& world, sim::TraceMode mode, int threads, bool tiled) {
-  const Scene* s = scene(world);
-  if (!s) {
-    state.SkipWithError(("../shared/data for world '" + world + "' is absent; skipping").c_str());
-    return;
-  }
+  const Scene* s = scene_or_skip(state, world);
+  if (!s) return;
   const sim::Lidar lidar;
   const Pose T_W_S = s->world.starts.at(0).pose();
   const Eigen::Matrix3Xf dirs_W = T_W_S.linear().cast<float>() * lidar.directions();
@@ -77,11 +81,8 @@ void BM_Cast(benchmark::State& state, const std::string& world, sim::TraceMode m
 }
 
 void BM_Scan(benchmark::State& state, const std::string& world, int threads) {
-  const Scene* s = scene(world);
-  if (!s) {
-    state.SkipWithError(("../shared/data for world '" + world + "' is absent; skipping").c_str());
-    return;
-  }
+  const Scene* s = scene_or_skip(state, world);
+  if (!s) return;
   const sim::Lidar lidar;
   const Pose T_W_S = s->world.starts.at(0).pose();
   const rt::ThreadBudget budget(threads);

@@ -12,6 +12,7 @@
 #include <benchmark/benchmark.h>
 #include <octomap/octomap.h>
 
+#include "bench/vlp16.h"
 #include "pipeline/map/local_grid.h"
 #include "runtime/raytrace.h"
 #include "runtime/runtime.h"
@@ -34,10 +35,8 @@ const std::vector<Scan>& scans() {
       Scan sc;
       sc.origin = Eigen::Vector3f(0.37f * static_cast<float>(k % 3) - 0.3f, 0.29f * static_cast<float>(k % 4) - 0.4f, 0.11f * static_cast<float>(k % 2));
       for (int b = 0; b < kBeams; ++b) {
-        const float el = (-15.0f + 2.0f * static_cast<float>(b)) * 3.14159265f / 180.0f;
         for (int a = 0; a < kAzimuths; ++a) {
-          const float az = 2.0f * 3.14159265f * static_cast<float>(a) / kAzimuths;
-          const Eigen::Vector3f d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+          const Eigen::Vector3f d = gmmx::bench::vlp16_direction(b, a, kAzimuths);
           // Room with walls at x = +-4.3, y = +-6.1, floor -1.6, ceiling 2.2: hits and beyond-range beams.
           float t = 1e9f;
           const float w[3][2] = {{-4.3f, 4.3f}, {-6.1f, 6.1f}, {-1.6f, 2.2f}};

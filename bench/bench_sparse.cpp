@@ -24,6 +24,7 @@
 #include <openvdb/openvdb.h>
 #endif
 
+#include "bench/vlp16.h"
 #include "pipeline/map/block_grid.h"
 #include "pipeline/map/entropy_grid.h"
 #include "pipeline/map/og_map.h"
@@ -77,10 +78,8 @@ std::vector<Scan> make_scans() {
     s.origin = p + Eigen::Vector3f(0.0f, 0.0f, 0.05f * std::sin(0.3f * static_cast<float>(k)));
     const Eigen::Vector2f axis(std::cos(heading), std::sin(heading)), side(-axis.y(), axis.x());
     for (int b = 0; b < kBeams; ++b) {
-      const float el = (-15.0f + 2.0f * static_cast<float>(b)) * 3.14159265f / 180.0f;
       for (int a = 0; a < kAzimuths; ++a) {
-        const float az = 2.0f * 3.14159265f * static_cast<float>(a) / kAzimuths;
-        const Eigen::Vector3f d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+        const Eigen::Vector3f d = gmmx::bench::vlp16_direction(b, a, kAzimuths);
         float t = 1e9f;
         const float lateral = d.head<2>().dot(side);
         if (std::abs(lateral) > 1e-6f) t = std::min(t, 2.0f / std::abs(lateral));

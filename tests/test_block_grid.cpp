@@ -11,10 +11,10 @@
 #include <tuple>
 #include <vector>
 
-#include <Random123/philox.h>
 #include <gtest/gtest.h>
 
 #include "pipeline/map/block_grid.h"
+#include "support/philox_words.h"
 
 namespace gmmx {
 namespace {
@@ -24,25 +24,8 @@ using Tuple = std::tuple<int, int, int>;
 Tuple tup(const Key& k) { return {k.x(), k.y(), k.z()}; }
 
 /// Philox-driven integers in [lo, hi].
-class Ints {
- public:
-  explicit Ints(std::uint32_t seed) : key_{{seed, 0x243F6A88u}} {}
-  int next(int lo, int hi) {
-    if (used_ == 4) {
-      block_ = gen_(r123::Philox4x32::ctr_type{{counter_++, 0, 0, 0}}, key_);
-      used_ = 0;
-    }
-    return lo + static_cast<int>(block_.v[used_++] % static_cast<std::uint32_t>(hi - lo + 1));
-  }
-  Key key(int lo, int hi) { return Key(next(lo, hi), next(lo, hi), next(lo, hi)); }
-
- private:
-  r123::Philox4x32 gen_;
-  r123::Philox4x32::key_type key_;
-  r123::Philox4x32::ctr_type block_{};
-  std::uint32_t counter_ = 0;
-  int used_ = 4;
-};
+test::PhiloxWords ints(std::uint32_t seed) { return test::PhiloxWords(seed, 0x243F6A88u); }
+Key random_key(test::PhiloxWords& rng, int lo, int hi) { return Key(rng.integer(lo, hi), rng.integer(lo, hi), rng.integer(lo, hi)); }
 
 /// floor(k / 2^e) by integer arithmetic, the reference for block_of.
 int floor_div_pow2(int k, int e) {
@@ -56,17 +39,17 @@ void check_against_map(std::uint32_t seed) {
   G g(-7);
   std::map<Tuple, int> ref;
   std::set<Tuple> blocks;
-  Ints rng(seed);
+  auto rng = ints(seed);
   for (int i = 0; i < 20000; ++i) {
-    const Key k = rng.key(-70, 70);
-    const int v = rng.next(0, 1000000);
+    const Key k = random_key(rng, -70, 70);
+    const int v = rng.integer(0, 1000000);
     g.at(k) = v;
     ref[tup(k)] = v;
     blocks.insert({floor_div_pow2(k.x(), L), floor_div_pow2(k.y(), L), floor_div_pow2(k.z(), L)});
   }
   EXPECT_EQ(g.block_count(), blocks.size());
   for (int i = 0; i < 20000; ++i) {
-    const Key k = rng.key(-80, 80);
+    const Key k = random_key(rng, -80, 80);
     const auto it = ref.find(tup(k));
     const Tuple b{floor_div_pow2(k.x(), L), floor_div_pow2(k.y(), L), floor_div_pow2(k.z(), L)};
     EXPECT_EQ(tup(G::block_of(k)), b);
@@ -175,14 +158,14 @@ TEST(BlockGrid, MemoryIsAccountedAndTheCapFailsClearly) {
 TEST(CellSet, MatchesASetAndMergesBlocks) {
   CellSet s;
   std::set<Tuple> ref;
-  Ints rng(9);
+  auto rng = ints(9);
   for (int i = 0; i < 30000; ++i) {
-    const Key k = rng.key(-40, 40);
+    const Key k = random_key(rng, -40, 40);
     EXPECT_EQ(s.insert(k), ref.insert(tup(k)).second);
   }
   EXPECT_EQ(s.count(), ref.size());
   for (int i = 0; i < 30000; ++i) {
-    const Key k = rng.key(-45, 45);
+    const Key k = random_key(rng, -45, 45);
     ASSERT_EQ(s.contains(k), ref.count(tup(k)) == 1) << k.transpose();
   }
   std::set<Tuple> listed;

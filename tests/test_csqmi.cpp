@@ -5,13 +5,13 @@
 #include <cmath>
 #include <vector>
 
-#include <Random123/philox.h>
 #include <gtest/gtest.h>
 
 #include "kernels/csqmi.h"
 #include "reference/planner_reference.h"
 #include "runtime/csqmi.h"
 #include "runtime/runtime.h"
+#include "support/philox_words.h"
 #include "support/test_support.h"
 
 namespace gmmx {
@@ -28,20 +28,9 @@ constexpr double kParityTol = 1e-4;
 
 /// Philox uniform doubles in [0, 1) for a fixed seed.
 struct Uniform {
-  r123::Philox4x32 rng;
-  r123::Philox4x32::ctr_type ctr{{0, 0, 0, 0}};
-  r123::Philox4x32::key_type key;
-  unsigned idx = 4;
-  r123::Philox4x32::ctr_type out{};
-  explicit Uniform(unsigned seed) : key{{seed, 0x5eedu}} {}
-  double operator()() {
-    if (idx == 4) {
-      ctr[0]++;
-      out = rng(ctr, key);
-      idx = 0;
-    }
-    return (out[idx++] >> 8) * (1.0 / 16777216.0);
-  }
+  test::PhiloxWords words;
+  explicit Uniform(unsigned seed) : words(seed, 0x5eedu, 1) {}
+  double operator()() { return words.unit(); }
 };
 
 /// A random occupancy: known free, known occupied, unknown (0.5) or anything in between, like a map.

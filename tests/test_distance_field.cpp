@@ -6,12 +6,12 @@
 #include <fstream>
 #include <vector>
 
-#include <Random123/philox.h>
 #include <gtest/gtest.h>
 
 #include "pipeline/planner/distance_field.h"
 #include "reference/planner_reference.h"
 #include "support/test_grid.h"
+#include "support/philox_words.h"
 #include "support/test_support.h"
 
 namespace gmmx::planner {
@@ -25,19 +25,9 @@ constexpr double kMetreRelTol = 1e-6;
 constexpr double kGeodesicTol = 1e-5;
 
 struct Rng {
-  r123::Philox4x32 rng;
-  r123::Philox4x32::ctr_type ctr{{0, 0, 0, 0}}, out{};
-  r123::Philox4x32::key_type key;
-  unsigned idx = 4;
-  explicit Rng(unsigned seed) : key{{seed, 0xd15u}} {}
-  double operator()() {
-    if (idx == 4) {
-      ctr[0]++;
-      out = rng(ctr, key);
-      idx = 0;
-    }
-    return (out[idx++] >> 8) * (1.0 / 16777216.0);
-  }
+  test::PhiloxWords words;
+  explicit Rng(unsigned seed) : words(seed, 0xd15u, 1) {}
+  double operator()() { return words.unit(); }
 };
 
 std::vector<std::uint8_t> random_sites(const Eigen::Vector3i& dims, double density, Rng& r) {

@@ -11,7 +11,6 @@
 #include <tuple>
 #include <vector>
 
-#include <Random123/philox.h>
 #include <gtest/gtest.h>
 
 #include "pipeline/map/entropy_grid.h"
@@ -20,29 +19,13 @@
 #include "pipeline/map/roc.h"
 #include "pipeline/map/scan_rays.h"
 #include "runtime/runtime.h"
+#include "support/philox_words.h"
 #include "support/test_support.h"
 
 namespace gmmx {
 namespace {
 
-class Rng {
- public:
-  explicit Rng(std::uint32_t seed) : key_{{seed, 0x85EBCA6Bu}} {}
-  float uniform(float lo, float hi) {
-    if (used_ == 4) {
-      block_ = gen_(r123::Philox4x32::ctr_type{{counter_++, 0, 0, 0}}, key_);
-      used_ = 0;
-    }
-    return lo + (hi - lo) * static_cast<float>(block_.v[used_++] >> 8) * (1.0f / 16777216.0f);
-  }
-
- private:
-  r123::Philox4x32 gen_;
-  r123::Philox4x32::key_type key_;
-  r123::Philox4x32::ctr_type block_{};
-  std::uint32_t counter_ = 0;
-  int used_ = 4;
-};
+test::PhiloxWords rng_of(std::uint32_t seed) { return test::PhiloxWords(seed, 0x85EBCA6Bu); }
 
 using Key = std::tuple<int, int, int>;
 Key key_t(const Eigen::Vector3i& k) { return {k.x(), k.y(), k.z()}; }
@@ -92,7 +75,7 @@ TEST(LocalGrid, NovelBoxesExactlyCoverTheNewRegionAndOverlapIsCopied) {
   LocalGridConfig cfg;
   cfg.size_m = Eigen::Vector3f(4.0f, 3.0f, 2.4f);  // 20 x 15 x 12 cells
   cfg.resolution_m = 0.2f;
-  Rng rng(21);
+  auto rng = rng_of(21);
   LocalGrid g(cfg, SensorModel{}, Eigen::Vector3d(0.3, -0.2, 0.1));
   // Known random content, so the copy is checked value by value.
   auto fill = [&] {
@@ -171,7 +154,7 @@ TEST(LocalGrid, NovelBoxesExactlyCoverTheNewRegionAndOverlapIsCopied) {
 
 TEST(LocalGrid, BoxDifferenceOfUnequalBoxes) {
   // b_new \ b_old for boxes of different sizes, brute force over the cells.
-  Rng rng(4);
+  auto rng = rng_of(4);
   for (int t = 0; t < 200; ++t) {
     CellBox a, b;
     for (int k = 0; k < 3; ++k) {

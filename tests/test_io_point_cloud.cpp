@@ -17,6 +17,8 @@
 namespace gmmx::io {
 namespace {
 
+using test::expect_format_error;
+
 std::string dir() {
   static const std::string d = test::temp_dir("io_point_cloud");
   return d;
@@ -43,19 +45,6 @@ PointCloud random_cloud(int n, bool with_intensity, unsigned seed = 7) {
   if (with_intensity)
     for (int i = 0; i < n; ++i) c.intensity.push_back(std::abs(u(rng)));
   return c;
-}
-
-/// Expects `what` to throw FormatError whose message names the file and contains `needle`.
-template <class F>
-void expect_format_error(F&& what, const std::string& file, const std::string& needle) {
-  try {
-    what();
-    ADD_FAILURE() << "no FormatError for " << file << " (expected '" << needle << "')";
-  } catch (const FormatError& e) {
-    const std::string msg = e.what();
-    EXPECT_NE(msg.find(file), std::string::npos) << msg;
-    EXPECT_NE(msg.find(needle), std::string::npos) << msg;
-  }
 }
 
 void expect_equal(const PointCloud& a, const PointCloud& b, bool intensity) {

@@ -9,7 +9,6 @@
 #include <span>
 #include <vector>
 
-#include <Random123/philox.h>
 #include <gtest/gtest.h>
 #include <octomap/octomap.h>
 
@@ -19,6 +18,7 @@
 #include "runtime/gmm_sample.h"
 #include "runtime/raytrace.h"
 #include "runtime/runtime.h"
+#include "support/philox_words.h"
 #include "support/test_support.h"
 
 namespace gmmx {
@@ -30,26 +30,8 @@ namespace {
 constexpr double kGrazeEpsCells = 1e-3;
 
 /// Counter-based uniforms (Random123 Philox), so every run and platform draws the same rays.
-class Philox {
- public:
-  explicit Philox(std::uint32_t seed) : key_{{seed, 0x9E3779B9u}} {}
-  float uniform(float lo, float hi) {
-    if (used_ == 4) {
-      r123::Philox4x32::ctr_type c{{counter_++, 0, 0, 0}};
-      block_ = gen_(c, key_);
-      used_ = 0;
-    }
-    const float u = static_cast<float>(block_.v[used_++] >> 8) * (1.0f / 16777216.0f);  // [0, 1)
-    return lo + (hi - lo) * u;
-  }
-  int below(int n) { return std::min(n - 1, static_cast<int>(uniform(0.0f, static_cast<float>(n)))); }
-
- private:
-  r123::Philox4x32 gen_;
-  r123::Philox4x32::key_type key_;
-  r123::Philox4x32::ctr_type block_{};
-  std::uint32_t counter_ = 0;
-  int used_ = 4;
+struct Philox : test::PhiloxWords {
+  explicit Philox(std::uint32_t seed) : PhiloxWords(seed, 0x9E3779B9u) {}
 };
 
 struct Rays {

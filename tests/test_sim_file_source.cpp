@@ -11,21 +11,11 @@
 namespace gmmx::sim {
 namespace {
 
+using test::expect_format_error;
+
 std::string write(const std::string& path, const std::string& data) {
   std::ofstream(path, std::ios::binary) << data;
   return path;
-}
-
-template <class F>
-void expect_format_error(F&& what, const std::string& file, const std::string& needle) {
-  try {
-    what();
-    ADD_FAILURE() << "no FormatError for " << file << " (expected '" << needle << "')";
-  } catch (const io::FormatError& e) {
-    const std::string msg = e.what();
-    EXPECT_NE(msg.find(file), std::string::npos) << msg;
-    EXPECT_NE(msg.find(needle), std::string::npos) << msg;
-  }
 }
 
 /// Largest entry difference of two poses (plain loops: Eigen's AVX-512 reductions over 4x4 trip

@@ -7,6 +7,7 @@
 
 #include "pipeline/sim/lidar.h"
 #include "pipeline/sim/world.h"
+#include "support/test_meshes.h"
 
 namespace gmmx::sim {
 namespace {
@@ -124,12 +125,7 @@ TEST(Lidar, DeterministicAcrossThreadsAndKeyedByFrameAndSeed) {
 }
 
 TEST(Lidar, NoReturnsAreReportedAsDirections) {
-  TriangleMesh ground;  // z = 0, 2 km square
-  ground.vertices.resize(3, 4);
-  ground.vertices << -1000, 1000, 1000, -1000, -1000, -1000, 1000, 1000, 0, 0, 0, 0;
-  ground.triangles.resize(3, 2);
-  ground.triangles << 0, 0, 1, 2, 2, 3;
-  const RayCaster rc(ground);
+  const RayCaster rc(test::ground_plane());
   LidarConfig cfg;
   const Pose T = pose(0, 0, 1.0, 0.0);
   // Beams at +1..+15 deg miss; -1 deg meets the ground at 1 / sin(1 deg) = 57.3 m < 100 m.

@@ -13,6 +13,8 @@
 namespace gmmx::sim {
 namespace {
 
+using test::expect_format_error;
+
 std::string dir() {
   static const std::string d = test::temp_dir("sim_mesh");
   return d;
@@ -22,18 +24,6 @@ std::string write(const std::string& name, const std::string& data) {
   const std::string p = dir() + "/" + name;
   std::ofstream(p, std::ios::binary) << data;
   return p;
-}
-
-template <class F>
-void expect_format_error(F&& what, const std::string& file, const std::string& needle) {
-  try {
-    what();
-    ADD_FAILURE() << "no FormatError for " << file << " (expected '" << needle << "')";
-  } catch (const io::FormatError& e) {
-    const std::string msg = e.what();
-    EXPECT_NE(msg.find(file), std::string::npos) << msg;
-    EXPECT_NE(msg.find(needle), std::string::npos) << msg;
-  }
 }
 
 TEST(Obj, FaceFormsNegativeIndicesAndPolygons) {

@@ -8,6 +8,7 @@
 
 #include "pipeline/sim/ray_caster.h"
 #include "reference/ray_mesh.h"
+#include "support/test_meshes.h"
 
 namespace gmmx::sim {
 namespace {
@@ -80,12 +81,7 @@ TEST(RayCaster, BoxRoomMatchesAnalyticDistances) {
 }
 
 TEST(RayCaster, PlaneMatchesAnalyticDistancesAndMisses) {
-  TriangleMesh plane;  // z = 0, 2 km square
-  plane.vertices.resize(3, 4);
-  plane.vertices << -1000, 1000, 1000, -1000, -1000, -1000, 1000, 1000, 0, 0, 0, 0;
-  plane.triangles.resize(3, 2);
-  plane.triangles << 0, 0, 1, 2, 2, 3;
-  const RayCaster rc(plane);
+  const RayCaster rc(test::ground_plane());
   const Eigen::Vector3f o(3.0f, -2.0f, 1.7f);
   const Eigen::Matrix3Xf d = random_dirs(4000, 2);
   std::vector<float> out(4000);

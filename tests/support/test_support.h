@@ -1,6 +1,7 @@
 #pragma once
 // Test helpers shared by every suite: backend parameterisation over the devices present, paths to
-// the real data in ../shared/data (skipped with a message when absent), and running the CLI.
+// the real data in ../shared/data (skipped with a message when absent), running the CLI, and the
+// check of a decoder's FormatError.
 
 #include <optional>
 #include <string>
@@ -8,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "pipeline/io/input_limits.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::test {
@@ -41,6 +43,19 @@ int run_command(const std::string& command, std::string* out = nullptr);
 
 /// A fresh, empty temporary directory, removed at process exit.
 std::string temp_dir(const std::string& tag);
+
+/// Expects `what` to throw io::FormatError whose message names `file` and contains `needle`.
+template <class F>
+void expect_format_error(F&& what, const std::string& file, const std::string& needle) {
+  try {
+    what();
+    ADD_FAILURE() << "no FormatError for " << file << " (expected '" << needle << "')";
+  } catch (const io::FormatError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(file), std::string::npos) << msg;
+    EXPECT_NE(msg.find(needle), std::string::npos) << msg;
+  }
+}
 
 }  // namespace gmmx::test
 

@@ -10,6 +10,7 @@
 #include <CLI/CLI.hpp>
 
 #include "pipeline/keyframe.h"
+#include "pipeline/sim/world.h"
 #include "pipeline/types.h"
 #include "runtime/runtime.h"
 
@@ -59,6 +60,10 @@ void check_coordinates(const std::vector<double>& values, const std::string& opt
 /// Parses "xmin,ymin,zmin,xmax,ymax,zmax" for --box: six coordinates within the input limit, every
 /// max above its min; throws std::invalid_argument naming --box.
 Box parse_box(const std::string& text);
+
+/// The start of a run: --start-pose "x,y,z,yaw_deg" when given (coordinates within the input
+/// limit), else the world's start pose number `start`; throws std::invalid_argument naming the option.
+sim::StartPose resolve_start(const sim::World& world, const std::string& start_pose, int start);
 
 /// map_cloud.ply at `path`: `points` samples of the keyframes' occupied GMMs (each keyframe's own
 /// stream, pipeline/map/gmm_sampling.h); nothing is written for 0 points or no occupied component.

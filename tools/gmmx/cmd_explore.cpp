@@ -205,20 +205,7 @@ const Command kExplore{
 
         rt::Runtime runtime(globals.runtime_options());
         const sim::World world = sim::load_world(args->world, args->seed);
-        sim::StartPose start;
-        if (!args->start_pose.empty()) {
-          const auto v = parse_numbers(args->start_pose, 4, "--start-pose");
-          start.name = "custom";
-          start.position_m = {v[0], v[1], v[2]};
-          start.yaw_rad = v[3] * M_PI / 180.0;
-        } else {
-          if (world.starts.empty())
-            throw std::invalid_argument("world " + world.name + " declares no start pose: give --start-pose x,y,z,yaw_deg");
-          if (args->start >= static_cast<int>(world.starts.size()))
-            throw std::invalid_argument("--start " + std::to_string(args->start) + ": world " + world.name + " has " +
-                                        std::to_string(world.starts.size()) + " start poses");
-          start = world.starts[static_cast<std::size_t>(args->start)];
-        }
+        const sim::StartPose start = resolve_start(world, args->start_pose, args->start);
         config.start_index = args->start_pose.empty() ? args->start : -1;
         if (config_file->dump(config)) return 0;
 

@@ -104,15 +104,7 @@ void write_outputs(const ReceiveOptions& o, rt::Runtime& runtime, const link::St
   }
   const GmmMap& map = station.map();
   if (!map.empty()) {
-    const Box box = o.box.empty() ? map_bounds(map, 1.0f) : [&] {
-      const std::vector<double> v = parse_numbers(o.box, 6, "--box");
-      check_coordinates(v, "--box");
-      Box b;
-      b.min = Eigen::Vector3d(v[0], v[1], v[2]).cast<float>();
-      b.max = Eigen::Vector3d(v[3], v[4], v[5]).cast<float>();
-      if (b.empty()) throw std::invalid_argument("--box: every max must exceed its min");
-      return b;
-    }();
+    const Box box = o.box.empty() ? map_bounds(map, 1.0f) : parse_box(o.box);
     double cells = 1.0;
     for (int a = 0; a < 3; ++a) cells *= std::ceil(static_cast<double>(box.size()[a]) / static_cast<double>(o.resolution_m)) + 1.0;
     if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max()))

@@ -93,19 +93,7 @@ const Command kRobot{
 
         rt::Runtime runtime(globals.runtime_options());
         const sim::World world = sim::load_world(a->world, config.seed);
-        sim::StartPose start;
-        if (!a->start_pose.empty()) {
-          const auto v = parse_numbers(a->start_pose, 4, "--start-pose");
-          check_coordinates({v[0], v[1], v[2]}, "--start-pose");
-          start.name = "custom";
-          start.position_m = {v[0], v[1], v[2]};
-          start.yaw_rad = v[3] * M_PI / 180.0;
-        } else {
-          if (a->start >= static_cast<int>(world.starts.size()))
-            throw std::invalid_argument("--start " + std::to_string(a->start) + ": world " + world.name + " has " +
-                                        std::to_string(world.starts.size()) + " start poses");
-          start = world.starts[static_cast<std::size_t>(a->start)];
-        }
+        const sim::StartPose start = resolve_start(world, a->start_pose, a->start);
         config.start_index = a->start_pose.empty() ? a->start : -1;
         if (config_file->dump(config)) return 0;
 

@@ -109,6 +109,20 @@ Box parse_box(const std::string& text) {
   return b;
 }
 
+sim::StartPose resolve_start(const sim::World& world, const std::string& start_pose, int start) {
+  if (!start_pose.empty()) {
+    const auto v = parse_numbers(start_pose, 4, "--start-pose");
+    check_coordinates({v[0], v[1], v[2]}, "--start-pose");
+    return sim::StartPose{"custom", {v[0], v[1], v[2]}, v[3] * M_PI / 180.0};
+  }
+  if (world.starts.empty())
+    throw std::invalid_argument("world " + world.name + " declares no start pose: give --start-pose x,y,z,yaw_deg");
+  if (start < 0 || start >= static_cast<int>(world.starts.size()))
+    throw std::invalid_argument("--start " + std::to_string(start) + ": world " + world.name + " has " +
+                                std::to_string(world.starts.size()) + " start poses");
+  return world.starts[static_cast<std::size_t>(start)];
+}
+
 void print_profile(const Globals& globals, const rt::Runtime& runtime) {
   if (!globals.profile) return;
   std::printf("\nprofile (%s)\n%s", runtime.describe().c_str(),

@@ -20,6 +20,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from plot_common import finish_time_plot  # noqa: E402
 
 MARS_LINK_BPS = (500.0, 32000.0)  # Mars-to-Earth direct link, paper Section I
 MOVING_AVERAGE_S = 30  # window of the bit-rate plot's moving average: several keyframes at 1 m/s
@@ -97,12 +98,6 @@ def link_series(messages, t_end):
     return list(range(n)), moving(sent), moving(delivered), cumulative, queue
 
 
-def save(fig, out_dir, name):
-    for ext in ("png", "svg"):
-        fig.savefig(os.path.join(out_dir, f"{name}.{ext}"), dpi=120, bbox_inches="tight")
-    plt.close(fig)
-
-
 def plot_runs(run_dirs, out_dir):
     os.makedirs(out_dir, exist_ok=True)
     runs = [(label_of(d), read_metrics(os.path.join(d, "metrics.csv"))) for d in run_dirs]
@@ -110,25 +105,14 @@ def plot_runs(run_dirs, out_dir):
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, m in runs:
         ax.plot(m["t"], m["entropy_nats"], label=label)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("map entropy (nats)")
-    ax.set_title("Map entropy")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    save(fig, out_dir, "entropy")
+    finish_time_plot(fig, ax, "map entropy (nats)", "Map entropy", out_dir, "entropy")
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, m in runs:
         t = [x for x, b in zip(m["t"], m["bytes_sent"]) if b > 0]
         b = [x for x in m["bytes_sent"] if x > 0]
         ax.plot(t, b, label=label)
-    ax.set_yscale("log")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("cumulative data transferred (bytes)")
-    ax.set_title("Data transferred")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    save(fig, out_dir, "data")
+    finish_time_plot(fig, ax, "cumulative data transferred (bytes)", "Data transferred", out_dir, "data", log_y=True)
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     queue_ax = None
@@ -156,13 +140,8 @@ def plot_runs(run_dirs, out_dir):
         ax.axhline(bound, color="k", linestyle="--", linewidth=1)
     ax.text(0.01, MARS_LINK_BPS[0], "500 bit/s", va="bottom", transform=ax.get_yaxis_transform())
     ax.text(0.01, MARS_LINK_BPS[1], "32,000 bit/s", va="bottom", transform=ax.get_yaxis_transform())
-    ax.set_yscale("log")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("bit rate (bit/s)")
-    ax.set_title("Bit rate with Mars link bounds")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
-    save(fig, out_dir, "bitrate")
+    finish_time_plot(fig, ax, "bit rate (bit/s)", "Bit rate with Mars link bounds", out_dir, "bitrate", log_y=True,
+                     fontsize=7, loc="upper right")
 
 
 def main(argv):

@@ -17,6 +17,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from plot_common import finish_time_plot  # noqa: E402
 
 PAPER = {
     "bytes_mcg": 1.3e6,  # Section VI-A: data transferred after 1500 s
@@ -95,12 +96,6 @@ def fmt_bytes(b):
         if b >= scale:
             return f"{b / scale:.3g} {unit}"
     return f"{b:.0f} B"
-
-
-def save(fig, plots, name):
-    for ext in ("png", "svg"):
-        fig.savefig(os.path.join(plots, f"{name}.{ext}"), dpi=120, bbox_inches="tight")
-    plt.close(fig)
 
 
 def plot_mean_std(axis, trials, key, label, scale=1.0, hold=False):
@@ -213,12 +208,8 @@ def main(argv):
             ts = [t for t in have_cov if t["method"] == m and "coverage" in t["metrics"]]
             if ts:
                 plot_mean_std(ax, ts, "coverage", m.upper(), scale=100.0, hold=True)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("reachable volume known (%)")
-        ax.set_title("Coverage of the reachable volume, mean +- std")
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-        save(fig, plots, "coverage")
+        finish_time_plot(fig, ax, "reachable volume known (%)", "Coverage of the reachable volume, mean +- std", plots,
+                         "coverage")
         lines += ["![coverage](plots/coverage.png)", ""]
 
     # Entropy mean +- std over time per method.
@@ -227,19 +218,8 @@ def main(argv):
     for m in modes:
         for key, axis in (("entropy_nats", ax), ("bytes_sent", ax2)):
             plot_mean_std(axis, by_mode[m], key, m.upper())
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("map entropy (nats)")
-    ax.set_title("Map entropy, mean +- std")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    save(fig, plots, "entropy")
-    ax2.set_yscale("log")
-    ax2.set_xlabel("time (s)")
-    ax2.set_ylabel("cumulative bytes sent")
-    ax2.set_title("Data transferred, mean +- std")
-    ax2.grid(True, which="both", alpha=0.3)
-    ax2.legend()
-    save(fig2, plots, "data")
+    finish_time_plot(fig, ax, "map entropy (nats)", "Map entropy, mean +- std", plots, "entropy")
+    finish_time_plot(fig2, ax2, "cumulative bytes sent", "Data transferred, mean +- std", plots, "data", log_y=True)
     lines += ["![entropy](plots/entropy.png) ![data](plots/data.png)", ""]
 
     # Windowed vs windowless AUC study.
