@@ -27,10 +27,8 @@ constexpr double kEnumerationTol = 1e-7;
 constexpr double kParityTol = 1e-4;
 
 /// Philox uniform doubles in [0, 1) for a fixed seed.
-struct Uniform {
-  test::PhiloxWords words;
-  explicit Uniform(unsigned seed) : words(seed, 0x5eedu, 1) {}
-  double operator()() { return words.unit(); }
+struct Uniform : test::PhiloxWords {
+  explicit Uniform(unsigned seed) : PhiloxWords(seed, 0x5eedu, 1) {}
 };
 
 /// A random occupancy: known free, known occupied, unknown (0.5) or anything in between, like a map.

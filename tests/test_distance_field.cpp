@@ -24,10 +24,9 @@ constexpr double kMetreRelTol = 1e-6;
 // Geodesic: Dijkstra in double stored as float vs Bellman-Ford in double.
 constexpr double kGeodesicTol = 1e-5;
 
-struct Rng {
-  test::PhiloxWords words;
-  explicit Rng(unsigned seed) : words(seed, 0xd15u, 1) {}
-  double operator()() { return words.unit(); }
+/// Philox uniform doubles in [0, 1) for a fixed seed.
+struct Rng : test::PhiloxWords {
+  explicit Rng(unsigned seed) : PhiloxWords(seed, 0xd15u, 1) {}
 };
 
 std::vector<std::uint8_t> random_sites(const Eigen::Vector3i& dims, double density, Rng& r) {

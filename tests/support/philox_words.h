@@ -23,6 +23,7 @@ class PhiloxWords {
   }
   /// Uniform double in [0, 1) from a word's 24 high bits.
   double unit() { return static_cast<double>(next() >> 8) * (1.0 / 16777216.0); }
+  double operator()() { return unit(); }
   /// Uniform float in [lo, hi) from a word's 24 high bits.
   float uniform(float lo, float hi) { return lo + (hi - lo) * (static_cast<float>(next() >> 8) * (1.0f / 16777216.0f)); }
   /// Integer in [lo, hi]: a word modulo the range's size.
