@@ -359,8 +359,11 @@ TEST_P(EmStepParity, DeviceLoopStopsEachWindowWhereTheCpuBodyStops) {
     }
     // The case exercises per-window stopping: windows stop at different iterations.
     EXPECT_GE(stops.size(), 2u) << "max_iter " << max_iter;
-    if (max_iter == 100) EXPECT_EQ(converged, static_cast<int>(ref.size()));
-    if (max_iter == 3) EXPECT_LT(converged, static_cast<int>(ref.size()));
+    if (max_iter == 100) {
+      EXPECT_EQ(converged, static_cast<int>(ref.size()));
+    } else {
+      EXPECT_LT(converged, static_cast<int>(ref.size()));
+    }
     const auto device = runtime.device();
     if (runtime.backend() == rt::BackendKind::OpenCL && device && device->fp64) {
       const auto stats = runtime.profiler().stats();

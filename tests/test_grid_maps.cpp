@@ -179,7 +179,7 @@ TEST(LocalGrid, BoxDifferenceOfUnequalBoxes) {
 }
 
 /// A synthetic raw scan inside a box room, sensor at origin with a random yaw.
-Frame room_scan(Rng& rng, const Eigen::Vector3d& origin, int beams = 3000) {
+Frame room_scan(test::PhiloxWords& rng, const Eigen::Vector3d& origin, int beams = 3000) {
   Frame f;
   f.T_W_S = Pose::Identity();
   f.T_W_S.translation() = origin;
@@ -207,7 +207,7 @@ TEST(OgMap, ChangesetIsExactlyTheChangedVoxels) {
   rt::Runtime runtime = cpu_runtime();
   OgMap og;
   LocalGrid local;
-  Rng rng(8);
+  auto rng = rng_of(8);
   std::size_t total = 0;
   for (int scan = 0; scan < 8; ++scan) {
     std::map<Key, float> before;
@@ -274,7 +274,7 @@ TEST(EntropyGrid, IncrementalEqualsRecomputedAndClosedForm) {
   EntropyGrid eg(cfg);
   EXPECT_NEAR(eg.entropy_nats(), eg.max_entropy_nats(), 1e-6 * eg.max_entropy_nats());
   EXPECT_EQ(eg.known_cells(), 0u);
-  Rng rng(12);
+  auto rng = rng_of(12);
   double last = eg.entropy_nats();
   for (int scan = 0; scan < 10; ++scan) {
     // Origins near the bounds' edge too, so rays are clipped to the bounds.
@@ -318,7 +318,7 @@ double brute_auc(const std::vector<float>& s, const std::vector<std::uint8_t>& y
 }
 
 TEST(Roc, MannWhitneyEqualsBruteForceWithTies) {
-  Rng rng(31);
+  auto rng = rng_of(31);
   for (int t = 0; t < 20; ++t) {
     std::vector<float> s(500);
     std::vector<std::uint8_t> y(500);
@@ -339,7 +339,7 @@ TEST(Roc, MannWhitneyEqualsBruteForceWithTies) {
 }
 
 TEST(Roc, AgreesWithScikitLearn) {
-  Rng rng(77);
+  auto rng = rng_of(77);
   std::vector<float> s(3000);
   std::vector<std::uint8_t> y(3000);
   for (std::size_t i = 0; i < s.size(); ++i) {
@@ -366,7 +366,7 @@ TEST(Roc, AgreesWithScikitLearn) {
 
 TEST(Roc, ReferenceGridAndOccupancyAuc) {
   rt::Runtime runtime = cpu_runtime();
-  Rng rng(5);
+  auto rng = rng_of(5);
   std::vector<Frame> frames;
   for (int i = 0; i < 3; ++i) frames.push_back(room_scan(rng, Eigen::Vector3d(0.1 * i, 0.0, 0.0)));
   for (float res : {0.1f, 0.2f, 0.4f}) {
