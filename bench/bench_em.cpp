@@ -264,6 +264,7 @@ BENCHMARK_CAPTURE(BM_FitScan, windowed_cpu_budget, false, 0, 10, 10)->Unit(bench
 BENCHMARK_CAPTURE(BM_FitScan, windowed_opencl, true, 0, 10, 10)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowless_cpu_1thread, false, 1, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_FitScan, windowless_cpu_budget, false, 0, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_FitScan, windowless_opencl, true, 0, 1, 100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_WindowedVsWindowless, cpu_1thread, 1)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_WindowedVsWindowless, cpu_budget, 0)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 

@@ -2,13 +2,13 @@
  *
  * em_step: one work-group per (window, block of up to get_local_size(0) points). Each work-item
  * evaluates Eq. (1) for its point with a max-shifted log-sum-exp and leaves the responsibilities in
- * local memory; then the work-items share the component_count * 10 sums of Eqs. (2)-(4) of the
- * block, each summed over the block's points in order. The float partials of every block go to
+ * local memory; then one work-item per component adds up the block's 10 sums of Eqs. (2)-(4),
+ * each over the block's points in order. The float partials of every block go to
  * global memory, reduced in double in block order (by the host, or by em_fit_mstep): deterministic.
  *
- * em_fit_estep and em_fit_mstep (devices with fp64) run rt::em_fit's loop on the device: the same
- * E-step for the windows still running, then per window the reduction, the M-step of Eqs. (2)-(4)
- * with reg_covar, the constants of the next iteration and the convergence test. */
+ * em_fit_mstep (devices with fp64) completes rt::em_fit's loop on the device: after em_step over
+ * the windows still running, per window the reduction, the M-step of Eqs. (2)-(4) with reg_covar,
+ * the constants of the next iteration and the convergence test. */
 #include "kernels/common.h"
 #include "kernels/em_step.h"
 
@@ -56,34 +56,31 @@ void em_step_block(__global const float* px, __global const float* py, __global 
   }
   barrier(CLK_LOCAL_MEM_FENCE);
 
-  for (uint t = lid; t < M * GMMX_EM_STAT_STRIDE; t += B) {
-    const uint m = t / GMMX_EM_STAT_STRIDE;
-    const uint s = t % GMMX_EM_STAT_STRIDE;
+  /* One work-item per component: its ten sums over the block's points, each in point order. */
+  for (uint m = lid; m < M; m += B) {
     const float ux = c[m * GMMX_EM_CONST_STRIDE + 0];
     const float uy = c[m * GMMX_EM_CONST_STRIDE + 1];
     const float uz = c[m * GMMX_EM_CONST_STRIDE + 2];
-    float acc = 0.0f;
+    float a[GMMX_EM_STAT_STRIDE];
+    for (uint j = 0; j < GMMX_EM_STAT_STRIDE; ++j) a[j] = 0.0f;
     for (uint q = 0; q < count; ++q) {
       const float r = resp[m * B + q];
       const float dx = local_xyz[q] - ux;
       const float dy = local_xyz[B + q] - uy;
       const float dz = local_xyz[2 * B + q] - uz;
-      float f;
-      switch (s) {
-        case 0: f = 1.0f; break;
-        case 1: f = dx; break;
-        case 2: f = dy; break;
-        case 3: f = dz; break;
-        case 4: f = dx * dx; break;
-        case 5: f = dx * dy; break;
-        case 6: f = dx * dz; break;
-        case 7: f = dy * dy; break;
-        case 8: f = dy * dz; break;
-        default: f = dz * dz; break;
-      }
-      acc += r * f;
+      const float xx = dx * dx, xy = dx * dy, xz = dx * dz, yy = dy * dy, yz = dy * dz, zz = dz * dz;
+      a[0] += r;
+      a[1] += r * dx;
+      a[2] += r * dy;
+      a[3] += r * dz;
+      a[4] += r * xx;
+      a[5] += r * xy;
+      a[6] += r * xz;
+      a[7] += r * yy;
+      a[8] += r * yz;
+      a[9] += r * zz;
     }
-    partials[out_offset + t] = acc;
+    for (uint j = 0; j < GMMX_EM_STAT_STRIDE; ++j) partials[out_offset + m * GMMX_EM_STAT_STRIDE + j] = a[j];
   }
   if (lid == 0) {
     float acc = 0.0f;
@@ -106,16 +103,6 @@ __kernel void em_step(__global const float* px, __global const float* py, __glob
 }
 
 #if defined(GMMX_HAVE_FP64)
-/* em_step for the groups of windows still running (state: GMMX_EM_STATE_STRIDE uints per window). */
-__kernel void em_fit_estep(__global const float* px, __global const float* py, __global const float* pz,
-                           __global const uint* windows, __global const float* centres,
-                           __global const float* constants, __global const uint* groups,
-                           __global float* partials, __global float* ll_partials, __local float* resp,
-                           __local float* local_xyz, __local float* local_ll, __global const uint* state) {
-  if (state[GMMX_EM_STATE_STRIDE * groups[4 * get_group_id(0)] + GMMX_EM_STATE_RUNNING] == 0) return;
-  em_step_block(px, py, pz, windows, centres, constants, groups, partials, ll_partials, resp, local_xyz, local_ll);
-}
-
 /* Cholesky factor of a symmetric 3x3 (lower triangle l00 l10 l11 l20 l21 l22 into L): 0 where a
  * pivot is not positive (or NaN). a: xx xy xz yy yz zz. */
 int em_cholesky3(const double* a, double* L) {

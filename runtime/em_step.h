@@ -20,7 +20,7 @@
 // em_fit runs the EM loop of a batch to convergence. On the CPU each window's loop is one task with
 // the caller's host steps (EmCpuWindows: the same computation one window at a time, bit-identical).
 // On an OpenCL device with fp64, given the M-step as data (EmDeviceLoop), the whole loop runs on the
-// device (kernels/em_step.cl em_fit_estep, em_fit_mstep) and only each window's final parameters
+// device (kernels/em_step.cl em_step, em_fit_mstep) and only each window's final parameters
 // and iteration count come back; otherwise one em_step launch per iteration and host M-steps.
 
 #include <cstdint>

@@ -1,9 +1,9 @@
 // Windowed EM kernel: OpenCL host code (kernels/em_step.cl). The batch's points and windows are
 // uploaded once and kept with the batch. em_step: per call only the constants and the group table
 // go up and the float partials of every work-group come back, reduced here in double in group
-// order. em_fit's device loop: the initial constants go up once, E-step and M-step kernels run per
-// iteration on the device, and only the windows' states (every few iterations, to stop once all
-// have converged) and their final parameters come back.
+// order. em_fit's device loop: the initial constants go up once, the E-step and M-step kernels run
+// per iteration on the device, and only the windows' states (each iteration, so converged windows
+// leave the next launch) and their final parameters come back.
 #ifdef GMMX_HAVE_OPENCL
 #include <algorithm>
 #include <cstring>
@@ -89,6 +89,40 @@ ClEmState& state_for(ClContext& ctx, const EmBatch& batch) {
   return *fresh;
 }
 
+/// The work-groups of the active windows: per group window, first point (window-relative), point
+/// count and first partial, a window's groups consecutive; fit (if given) gets per window: window,
+/// first group, group count, first partial. Returns the number of partial floats.
+std::size_t group_table(const EmBatch& batch, std::span<const std::uint32_t> active, std::uint32_t B,
+                        std::vector<cl_uint>& groups, std::vector<cl_uint>* fit) {
+  groups.clear();
+  if (fit) fit->clear();
+  std::size_t partial_floats = 0;
+  for (const std::uint32_t wi : active) {
+    const auto& w = batch.windows[wi];
+    if (fit)
+      fit->insert(fit->end(), {wi, static_cast<cl_uint>(groups.size() / 4), (w.point_count + B - 1) / B,
+                               static_cast<cl_uint>(partial_floats)});
+    for (std::uint32_t s = 0; s < w.point_count; s += B) {
+      groups.insert(groups.end(), {wi, s, std::min(B, w.point_count - s), static_cast<cl_uint>(partial_floats)});
+      partial_floats += std::size_t{w.component_count} * GMMX_EM_STAT_STRIDE;
+    }
+  }
+  if (partial_floats > 0xffffffffu) throw std::runtime_error("em_step: partials exceed 2^32 floats");
+  return partial_floats;
+}
+
+/// em_step's arguments 0-11 (buffers and local arrays); the caller sets nothing else.
+void set_estep_args(cl::Kernel& k, const ClEmState& st, const EmBatch& batch, const cl::Buffer& constants,
+                    const cl::Buffer& groups, const cl::Buffer& partials, const cl::Buffer& ll_partials) {
+  const std::size_t B = st.local_size, max_m = std::max<std::uint32_t>(1, batch.max_components());
+  cl_uint a = 0;
+  for (const cl::Buffer* arg : {&st.x, &st.y, &st.z, &st.windows, &st.centres, &constants, &groups, &partials, &ll_partials})
+    k.setArg(a++, *arg);
+  k.setArg(a++, cl::Local(B * max_m * sizeof(float)));
+  k.setArg(a++, cl::Local(3 * B * sizeof(float)));
+  k.setArg(a++, cl::Local(B * sizeof(float)));
+}
+
 }  // namespace
 
 void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float> constants,
@@ -99,18 +133,9 @@ void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float>
     const cl::Context& c = ctx.context();
     const auto& q = ctx.queue();
     const std::uint32_t B = st.local_size;
-    // Group table: window, first point, count, partial offset; groups of a window are consecutive.
     std::vector<cl_uint> groups;
-    std::size_t partial_floats = 0;
-    for (const std::uint32_t wi : active) {
-      const auto& w = batch.windows[wi];
-      for (std::uint32_t s = 0; s < w.point_count; s += B) {
-        groups.insert(groups.end(), {wi, s, std::min(B, w.point_count - s), static_cast<cl_uint>(partial_floats)});
-        partial_floats += std::size_t{w.component_count} * GMMX_EM_STAT_STRIDE;
-      }
-    }
+    const std::size_t partial_floats = group_table(batch, active, B, groups, nullptr);
     const std::size_t n_groups = groups.size() / 4;
-    if (partial_floats > 0xffffffffu) throw std::runtime_error("em_step: partials exceed 2^32 floats");
     ensure(c, st.constants, st.constants_cap, constants.size_bytes(), CL_MEM_READ_ONLY);
     ensure(c, st.groups, st.groups_cap, groups.size() * sizeof(cl_uint), CL_MEM_READ_ONLY);
     ensure(c, st.partials, st.partials_cap, partial_floats * sizeof(float), CL_MEM_WRITE_ONLY);
@@ -121,19 +146,7 @@ void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float>
       q.enqueueWriteBuffer(st.constants, CL_FALSE, 0, constants.size_bytes(), constants.data());
       q.enqueueWriteBuffer(st.groups, CL_FALSE, 0, groups.size() * sizeof(cl_uint), groups.data());
       cl::Kernel& k = st.kernel;
-      k.setArg(0, st.x);
-      k.setArg(1, st.y);
-      k.setArg(2, st.z);
-      k.setArg(3, st.windows);
-      k.setArg(4, st.centres);
-      k.setArg(5, st.constants);
-      k.setArg(6, st.groups);
-      k.setArg(7, st.partials);
-      k.setArg(8, st.ll_partials);
-      const std::size_t max_m = std::max<std::uint32_t>(1, batch.max_components());
-      k.setArg(9, cl::Local(std::size_t{B} * max_m * sizeof(float)));
-      k.setArg(10, cl::Local(3 * std::size_t{B} * sizeof(float)));
-      k.setArg(11, cl::Local(std::size_t{B} * sizeof(float)));
+      set_estep_args(k, st, batch, st.constants, st.groups, st.partials, st.ll_partials);
       q.enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(n_groups * B), cl::NDRange(B));
       if (partial_floats > 0)
         q.enqueueReadBuffer(st.partials, CL_FALSE, 0, partial_floats * sizeof(float), partials.data());
@@ -160,19 +173,6 @@ void em_step_opencl(ClContext& ctx, const EmBatch& batch, std::span<const float>
   }
 }
 
-namespace {
-
-/// Iterations enqueued between two reads of the windows' states: the loop stops at most this many
-/// (empty) iterations after the last window converged, and the host waits once per chunk.
-constexpr int kIterationsPerCheck = 8;
-
-/// The device loop's buffers, sized for one fit.
-struct ClFitBuffers {
-  cl::Buffer constants, groups, fit, partials, ll_partials, params, factors, state, log_likelihood;
-};
-
-}  // namespace
-
 void em_fit_opencl(ClContext& ctx, const EmBatch& batch, std::span<const std::uint32_t> active, int max_iter,
                    std::span<const float> constants, const EmMStepRule& rule, std::vector<double>& params,
                    std::vector<std::uint32_t>& state, std::vector<double>& mean_ll) {
@@ -181,81 +181,67 @@ void em_fit_opencl(ClContext& ctx, const EmBatch& batch, std::span<const std::ui
     ClEmState& st = state_for(ctx, batch);
     const cl::Context& c = ctx.context();
     const auto& q = ctx.queue();
-    cl::Kernel estep = ctx.kernel("em_step.cl", "em_fit_estep");
+    cl::Kernel& estep = st.kernel;
     cl::Kernel mstep = ctx.kernel("em_step.cl", "em_fit_mstep");
-    const auto B = static_cast<std::uint32_t>(
-        std::min<std::size_t>(st.local_size, estep.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(ctx.device())));
-    // Group table as em_step's; fit table: window, first group, group count, first partial.
+    const std::uint32_t B = st.local_size;
+    std::vector<std::uint32_t> running(active.begin(), active.end());
     std::vector<cl_uint> groups, fit;
-    std::size_t partial_floats = 0;
-    for (const std::uint32_t wi : active) {
-      const auto& w = batch.windows[wi];
-      fit.insert(fit.end(), {wi, static_cast<cl_uint>(groups.size() / 4), (w.point_count + B - 1) / B,
-                             static_cast<cl_uint>(partial_floats)});
-      for (std::uint32_t s = 0; s < w.point_count; s += B) {
-        groups.insert(groups.end(), {wi, s, std::min(B, w.point_count - s), static_cast<cl_uint>(partial_floats)});
-        partial_floats += std::size_t{w.component_count} * GMMX_EM_STAT_STRIDE;
-      }
-    }
-    const std::size_t n_groups = groups.size() / 4, n_fit = active.size();
-    if (partial_floats > 0xffffffffu) throw std::runtime_error("em_fit: partials exceed 2^32 floats");
+    const std::size_t partial_floats = group_table(batch, running, B, groups, &fit);
     const std::size_t components = batch.component_count(), windows = batch.windows.size();
     state.assign(windows * GMMX_EM_STATE_STRIDE, 0);
-    for (const std::uint32_t wi : active) state[std::size_t{wi} * GMMX_EM_STATE_STRIDE + GMMX_EM_STATE_RUNNING] = 1;
+    for (const std::uint32_t wi : running) state[std::size_t{wi} * GMMX_EM_STATE_STRIDE + GMMX_EM_STATE_RUNNING] = 1;
     params.assign(components * GMMX_EM_PARAM_STRIDE, 0.0);
     mean_ll.assign(windows, -std::numeric_limits<double>::infinity());
-    if (n_groups == 0) return;
+    if (groups.empty()) return;
 
-    auto buffer = [&](std::size_t bytes, cl_mem_flags flags) { return cl::Buffer(c, flags, std::max<std::size_t>(bytes, 16)); };
-    ClFitBuffers b;
-    b.constants = buffer(constants.size_bytes(), CL_MEM_READ_WRITE);
-    b.groups = buffer(groups.size() * sizeof(cl_uint), CL_MEM_READ_ONLY);
-    b.fit = buffer(fit.size() * sizeof(cl_uint), CL_MEM_READ_ONLY);
-    b.partials = buffer(partial_floats * sizeof(float), CL_MEM_READ_WRITE);
-    b.ll_partials = buffer(n_groups * sizeof(float), CL_MEM_READ_WRITE);
-    b.params = buffer(params.size() * sizeof(double), CL_MEM_READ_WRITE);
-    b.factors = buffer(components * 6 * sizeof(double), CL_MEM_READ_WRITE);
-    b.state = buffer(state.size() * sizeof(cl_uint), CL_MEM_READ_WRITE);
-    b.log_likelihood = buffer(mean_ll.size() * sizeof(double), CL_MEM_READ_WRITE);
-    q.enqueueWriteBuffer(b.constants, CL_FALSE, 0, constants.size_bytes(), constants.data());
-    q.enqueueWriteBuffer(b.groups, CL_FALSE, 0, groups.size() * sizeof(cl_uint), groups.data());
-    q.enqueueWriteBuffer(b.fit, CL_FALSE, 0, fit.size() * sizeof(cl_uint), fit.data());
-    q.enqueueWriteBuffer(b.state, CL_FALSE, 0, state.size() * sizeof(cl_uint), state.data());
-    q.enqueueWriteBuffer(b.log_likelihood, CL_FALSE, 0, mean_ll.size() * sizeof(double), mean_ll.data());
-
-    const std::size_t max_m = std::max<std::uint32_t>(1, batch.max_components());
+    // Sized for the first iteration's table, the largest: later tables hold fewer windows.
+    auto buffer = [&](std::size_t bytes) { return cl::Buffer(c, CL_MEM_READ_WRITE, std::max<std::size_t>(bytes, 16)); };
+    cl::Buffer b_constants = buffer(constants.size_bytes()), b_groups = buffer(groups.size() * sizeof(cl_uint)),
+               b_fit = buffer(fit.size() * sizeof(cl_uint)), b_partials = buffer(partial_floats * sizeof(float)),
+               b_ll_partials = buffer(groups.size() / 4 * sizeof(float)), b_params = buffer(params.size() * sizeof(double)),
+               b_factors = buffer(components * 6 * sizeof(double)), b_state = buffer(state.size() * sizeof(cl_uint)),
+               b_ll = buffer(mean_ll.size() * sizeof(double));
+    q.enqueueWriteBuffer(b_constants, CL_FALSE, 0, constants.size_bytes(), constants.data());
+    q.enqueueWriteBuffer(b_state, CL_FALSE, 0, state.size() * sizeof(cl_uint), state.data());
+    q.enqueueWriteBuffer(b_ll, CL_FALSE, 0, mean_ll.size() * sizeof(double), mean_ll.data());
+    set_estep_args(estep, st, batch, b_constants, b_groups, b_partials, b_ll_partials);
     cl_uint a = 0;
-    for (const cl::Buffer* arg : {&st.x, &st.y, &st.z, &st.windows, &st.centres, &b.constants, &b.groups, &b.partials,
-                                  &b.ll_partials})
-      estep.setArg(a++, *arg);
-    estep.setArg(a++, cl::Local(std::size_t{B} * max_m * sizeof(float)));
-    estep.setArg(a++, cl::Local(3 * std::size_t{B} * sizeof(float)));
-    estep.setArg(a++, cl::Local(std::size_t{B} * sizeof(float)));
-    estep.setArg(a++, b.state);
-    a = 0;
-    for (const cl::Buffer* arg : {&st.windows, &b.fit, &b.partials, &b.ll_partials, &b.constants, &b.params, &b.factors,
-                                  &b.state, &b.log_likelihood})
+    for (const cl::Buffer* arg : {&st.windows, &b_fit, &b_partials, &b_ll_partials, &b_constants, &b_params, &b_factors,
+                                  &b_state, &b_ll})
       mstep.setArg(a++, *arg);
-    mstep.setArg(a++, static_cast<cl_uint>(n_fit));
-    const cl_uint it_arg = a++;
+    const cl_uint n_fit_arg = a++, it_arg = a++;
     mstep.setArg(a++, static_cast<cl_uint>(rule.fixed_iterations ? 1 : 0));
     mstep.setArg(a++, rule.reg_covar);
     mstep.setArg(a++, std::max(rule.reg_covar, 1e-12));
     mstep.setArg(a++, rule.tol);
 
-    for (int it = 1; it <= max_iter; ++it) {
-      q.enqueueNDRangeKernel(estep, cl::NullRange, cl::NDRange(n_groups * B), cl::NDRange(B));
+    // Per iteration: the E-step over the groups of the windows still running and their M-steps;
+    // the windows' states come back (a few bytes) so converged windows leave the tables at once.
+    bool tables_changed = true;
+    for (int it = 1; it <= max_iter && !running.empty(); ++it) {
+      if (tables_changed) {
+        q.enqueueWriteBuffer(b_groups, CL_TRUE, 0, groups.size() * sizeof(cl_uint), groups.data());
+        q.enqueueWriteBuffer(b_fit, CL_TRUE, 0, fit.size() * sizeof(cl_uint), fit.data());
+        mstep.setArg(n_fit_arg, static_cast<cl_uint>(running.size()));
+        tables_changed = false;
+      }
+      q.enqueueNDRangeKernel(estep, cl::NullRange, cl::NDRange(groups.size() / 4 * B), cl::NDRange(B));
       mstep.setArg(it_arg, static_cast<cl_uint>(it));
-      q.enqueueNDRangeKernel(mstep, cl::NullRange, cl::NDRange(n_fit), cl::NullRange);
-      if (it % kIterationsPerCheck != 0 && it != max_iter) continue;
-      q.enqueueReadBuffer(b.state, CL_TRUE, 0, state.size() * sizeof(cl_uint), state.data());
-      bool running = false;
-      for (const std::uint32_t wi : active)
-        running |= state[std::size_t{wi} * GMMX_EM_STATE_STRIDE + GMMX_EM_STATE_RUNNING] != 0;
-      if (!running) break;
+      // One window per work-group: the windows' M-steps spread over the compute units, and the
+      // program is built for one work-group size whatever the count of windows.
+      q.enqueueNDRangeKernel(mstep, cl::NullRange, cl::NDRange(running.size()), cl::NDRange(1));
+      q.enqueueReadBuffer(b_state, CL_TRUE, 0, state.size() * sizeof(cl_uint), state.data());
+      const auto before = running.size();
+      std::erase_if(running, [&](std::uint32_t w) {
+        return state[std::size_t{w} * GMMX_EM_STATE_STRIDE + GMMX_EM_STATE_RUNNING] == 0;
+      });
+      if (running.size() != before && !running.empty()) {
+        group_table(batch, running, B, groups, &fit);
+        tables_changed = true;
+      }
     }
-    q.enqueueReadBuffer(b.params, CL_FALSE, 0, params.size() * sizeof(double), params.data());
-    q.enqueueReadBuffer(b.log_likelihood, CL_FALSE, 0, mean_ll.size() * sizeof(double), mean_ll.data());
+    q.enqueueReadBuffer(b_params, CL_FALSE, 0, params.size() * sizeof(double), params.data());
+    q.enqueueReadBuffer(b_ll, CL_FALSE, 0, mean_ll.size() * sizeof(double), mean_ll.data());
     q.finish();
   } catch (const cl::Error& e) {
     throw_cl_error(e);

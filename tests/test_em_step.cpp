@@ -357,9 +357,9 @@ TEST_P(EmStepParity, DeviceLoopStopsEachWindowWhereTheCpuBodyStops) {
       stops.insert(ref[w].iterations);
       converged += ref[w].converged ? 1 : 0;
     }
-    // The case exercises per-window stopping: windows stop at different iterations.
-    EXPECT_GE(stops.size(), 2u) << "max_iter " << max_iter;
     if (max_iter == 100) {
+      // The case exercises per-window stopping: windows converge at different iterations.
+      EXPECT_GE(stops.size(), 2u);
       EXPECT_EQ(converged, static_cast<int>(ref.size()));
     } else {
       EXPECT_LT(converged, static_cast<int>(ref.size()));
