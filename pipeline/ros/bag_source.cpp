@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "pipeline/io/input_limits.h"
+#include "pipeline/ros/cloud_frame.h"
 
 namespace gmmx::ros {
 namespace {
@@ -23,13 +24,6 @@ BagReaderOptions reader_options(const BagSourceOptions& o) {
     r.extrinsic = RigidTransform{{t.x(), t.y(), t.z()}, {q.w(), q.x(), q.y(), q.z()}};
   }
   return r;
-}
-
-Pose to_pose(const RigidTransform& r) {
-  Pose T = Pose::Identity();
-  T.translate(Eigen::Vector3d(r.t[0], r.t[1], r.t[2]));
-  T.rotate(Eigen::Quaterniond(r.q[0], r.q[1], r.q[2], r.q[3]).normalized());
-  return T;
 }
 
 }  // namespace
@@ -52,17 +46,10 @@ std::optional<Frame> BagSource::next() {
   io::PointCloud2 cloud;
   RigidTransform T;
   if (!reader_.next(&cloud, &T)) return std::nullopt;
-  char name[64];
-  std::snprintf(name, sizeof name, " at %.9f s", cloud.stamp_s);
-  io::DecodedCloud d = io::decode_pointcloud2(cloud, cloud.topic + name);
-  Frame f;
-  f.t = cloud.stamp_s;
-  f.T_W_S = to_pose(T);
-  if (!f.T_W_S.matrix().allFinite() || !io::is_coordinate(f.T_W_S.translation().cwiseAbs().maxCoeff()))
-    throw io::FormatError(cloud.topic + name + ": the sensor pose is not finite or beyond the coordinate limit");
-  f.points = std::move(d.points);
+  std::size_t dropped = 0;
+  Frame f = cloud_frame(cloud, T, &dropped);
   f.sequence = reader_.clouds_read() - 1;
-  dropped_ += d.dropped_non_finite;
+  dropped_ += dropped;
   last_stamp_ = cloud.stamp_s;
   return f;
 }

@@ -1,10 +1,10 @@
 // Link messages (pipeline/map/link.h): every kind, as given and with the length and CRC fixed up so
 // the fuzzer reaches the payload decoders; a decoded message must re-encode to the same bytes.
-#include <cstring>
 #include <vector>
 
 #include "pipeline/map/link.h"
 #include "tests/fuzz/fuzz_common.h"
+#include "tests/fuzz/fuzz_link_seal.h"
 
 namespace {
 
@@ -31,10 +31,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   decode_and_reencode({data, size});
   if (size >= gmmx::link::kHeaderBytes + gmmx::link::kCrcBytes) {
     std::vector<std::uint8_t> sealed(data, data + size);
-    const auto length = static_cast<std::uint32_t>(size);
-    std::memcpy(sealed.data() + 8, &length, 4);
-    const std::uint32_t crc = gmmx::link::crc32c({sealed.data(), size - 4});
-    std::memcpy(sealed.data() + size - 4, &crc, 4);
+    gmmx::fuzz::seal_link(sealed);
     decode_and_reencode(sealed);
   }
   return 0;

@@ -10,6 +10,7 @@
 
 #include "pipeline/map/link.h"
 #include "tests/fuzz/fuzz_common.h"
+#include "tests/fuzz/fuzz_link_seal.h"
 
 namespace {
 
@@ -47,10 +48,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::uint16_t version = gmmx::link::kVersion2, kind = 1;
     std::memcpy(sealed.data() + 4, &version, 2);
     std::memcpy(sealed.data() + 6, &kind, 2);
-    const auto length = static_cast<std::uint32_t>(size);
-    std::memcpy(sealed.data() + 8, &length, 4);
-    const std::uint32_t crc = gmmx::link::crc32c({sealed.data(), size - 4});
-    std::memcpy(sealed.data() + size - 4, &crc, 4);
+    gmmx::fuzz::seal_link(sealed);
     decode_and_reencode(sealed);
   }
   return 0;

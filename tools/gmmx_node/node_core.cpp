@@ -10,6 +10,7 @@
 #include "pipeline/io/input_limits.h"
 #include "pipeline/map/link.h"
 #include "pipeline/onboard/onboard.h"
+#include "pipeline/ros/cloud_frame.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::node {
@@ -75,25 +76,8 @@ NodeCore::NodeCore(const NodeParams& params) : impl_(std::make_unique<Impl>(runt
 
 NodeCore::~NodeCore() = default;
 
-namespace {
-
-Pose pose_of(const ros::RigidTransform& T) {
-  Pose p = Pose::Identity();
-  p.translate(Eigen::Vector3d(T.t[0], T.t[1], T.t[2]));
-  p.rotate(Eigen::Quaterniond(T.q[0], T.q[1], T.q[2], T.q[3]).normalized());
-  return p;
-}
-
-}  // namespace
-
 std::vector<KeyframeMessage> NodeCore::insert(const io::PointCloud2& cloud, const ros::RigidTransform& T) {
-  char name[64];
-  std::snprintf(name, sizeof name, " at %.9f s", cloud.stamp_s);
-  io::DecodedCloud d = io::decode_pointcloud2(cloud, cloud.topic + name);
-  Frame f;
-  f.t = cloud.stamp_s;
-  f.T_W_S = pose_of(T);
-  f.points = std::move(d.points);
+  Frame f = ros::cloud_frame(cloud, T);
   f.sequence = impl_->scans;
   if (!impl_->robot) impl_->robot = std::make_unique<onboard::Onboard>(impl_->runtime, impl_->config, f.T_W_S.translation());
   impl_->robot->insert(f);
@@ -107,7 +91,7 @@ std::optional<PlannedPath> NodeCore::plan(double stamp_s, const ros::RigidTransf
   if (!impl_->planner || !impl_->robot) return std::nullopt;
   if (impl_->last_plan_s && stamp_s - *impl_->last_plan_s < impl_->plan_period_s) return std::nullopt;
   impl_->last_plan_s = stamp_s;
-  const Pose pose = pose_of(T);
+  const Pose pose = ros::to_pose(T);
   const Eigen::Matrix3d R = pose.rotation();
   const planner::State start = planner::State::hover(pose.translation(), std::atan2(R(1, 0), R(0, 0)));
   const planner::PlanResult r = impl_->robot->plan(start);
