@@ -326,10 +326,7 @@ void big_batch(rt::Runtime& runtime, std::vector<float>& lo, std::vector<std::ui
 }
 
 TEST_P(Raytrace, BitwiseEqualAcrossBackendsAndThreadCounts) {
-  rt::RuntimeOptions one;
-  one.backend = rt::BackendChoice::Cpu;
-  one.threads = 1;
-  rt::Runtime cpu1(one);
+  rt::Runtime cpu1(test::cpu_options(1));
   std::vector<float> lo_ref, lo;
   std::vector<std::uint8_t> ob_ref, ob;
   big_batch(cpu1, lo_ref, ob_ref);
@@ -382,10 +379,7 @@ TEST_P(Raytrace, SampleRaysEqualSampledBatch) {
   const rt::SampleBatch sb = scene.batch(5);
   const auto& [factors, origin_xyz, keys, offsets, origin_of, occupied_of] = scene;
   const std::array<rt::CellBox, 2> two = {rt::CellBox{{0, 0, 0}, {9, 20, 14}}, rt::CellBox{{9, 4, 3}, {24, 12, 9}}};
-  rt::RuntimeOptions one;
-  one.backend = rt::BackendChoice::Cpu;
-  one.threads = 1;
-  rt::Runtime cpu1(one);
+  rt::Runtime cpu1(test::cpu_options(1));
   rt::Runtime runtime(GetParam().options);
   const rt::GridSpec g = test_grid();
   const rt::LogOddsParams params;
@@ -482,10 +476,7 @@ TEST_P(Raytrace, StoppingSampleRaysMatchAWalkAlongEachRay) {
   }
   const rt::SampleBatch sb = scene.batch(9);
   const auto& [factors, origin_xyz, keys, offsets, origin_of, occupied_of] = scene;
-  rt::RuntimeOptions one;
-  one.backend = rt::BackendChoice::Cpu;
-  one.threads = 1;
-  rt::Runtime cpu1(one);
+  rt::Runtime cpu1(test::cpu_options(1));
   rt::Runtime runtime(GetParam().options);
   const rt::GridSpec g = test_grid();
   const rt::LogOddsParams params;
