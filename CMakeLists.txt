@@ -15,7 +15,7 @@ endif()
 option(GMMX_WITH_OPENCL "Build the OpenCL backend (needs an ICD loader and opencl.hpp)" ON)
 option(GMMX_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GMMX_BUILD_BENCH "Build the Google Benchmark programs" ON)
-option(GMMX_NATIVE "Compile for the build machine's CPU (-march=native) so the fallback uses AVX2/AVX-512" ON)
+option(GMMX_NATIVE "Compile for the build machine's CPU (-march=native); OFF: x86-64-v2, the fallback's AVX2/AVX-512 variants chosen at run time" ON)
 option(GMMX_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(GMMX_BUILD_PYTHON "Build the Python module (needs pybind11: Debian python3-pybind11)" ON)
 
@@ -36,6 +36,7 @@ find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(BZip2 REQUIRED)  # .bz2 point clouds (pipeline/io)
 find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED)
+include(GmmxIsa)
 
 if(GMMX_WITH_OPENCL)
   find_package(OpenCL 1.2 REQUIRED)
@@ -55,11 +56,12 @@ gmmx_embed_kernels(gmmx_kernel_sources
   OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/kernel_sources.cpp
   SOURCES ${GMMX_CL_SOURCES} ${GMMX_CL_HEADERS})
 
-# fallback/: CPU bodies of every kernel.
+# fallback/: CPU bodies of every kernel, compiled once per ISA level (GMMX_FALLBACK_ISAS) into
+# gmmx::fallback::isa_<level>; fallback/dispatch.cpp picks the variant at run time (cmake/GmmxIsa.cmake).
 file(GLOB GMMX_FALLBACK_SOURCES CONFIGURE_DEPENDS fallback/*.cpp)
-add_library(gmmx_fallback STATIC ${GMMX_FALLBACK_SOURCES})
-target_link_libraries(gmmx_fallback PUBLIC gmmx_kernels Eigen3::Eigen TBB::tbb OpenMP::OpenMP_CXX)
-gmmx_set_target_properties(gmmx_fallback)
+list(FILTER GMMX_FALLBACK_SOURCES EXCLUDE REGEX "/dispatch\\.cpp$")
+gmmx_add_isa_variants(gmmx_fallback SOURCES ${GMMX_FALLBACK_SOURCES} DISPATCH fallback/dispatch.cpp
+                      LINK gmmx_kernels Eigen3::Eigen TBB::tbb OpenMP::OpenMP_CXX)
 # The sampling loop (kernels/gmm_sample.h) vectorises only when sqrt need not set errno and float
 # compares may be assumed not to trap (its argument is never negative; no result changes). GCC 12
 # ignores no-math-errno in a #pragma GCC optimize, so per file here.

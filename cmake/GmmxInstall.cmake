@@ -9,8 +9,9 @@ include(CMakePackageConfigHelpers)
 # zlib, bzip2, OpenMP) stay inside; users see only what the public headers include.
 # The objects come in as sources; linking the static libraries too brings their dependencies (the
 # archives themselves then add nothing: every symbol is already defined).
+# gmmx_fallback's ISA variants are prebuilt objects (cmake/GmmxIsa.cmake), not in its TARGET_OBJECTS.
 add_library(gmmx_shared SHARED $<TARGET_OBJECTS:gmmx_pipeline> $<TARGET_OBJECTS:gmmx_runtime>
-                               $<TARGET_OBJECTS:gmmx_fallback>)
+                               $<TARGET_OBJECTS:gmmx_fallback> $<TARGET_PROPERTY:gmmx_fallback,GMMX_ISA_OBJECTS>)
 target_link_libraries(gmmx_shared PRIVATE gmmx_pipeline gmmx_build_info_values)
 target_link_libraries(gmmx_shared INTERFACE Eigen3::Eigen TBB::tbb nlohmann_json::nlohmann_json Threads::Threads)
 target_link_options(gmmx_shared PRIVATE -Wl,--no-undefined)
@@ -23,21 +24,8 @@ endif()
 # Eigen's alignment is part of the ABI and follows the ISA: with -march=native on an AVX machine a
 # fixed-size Eigen member is 32-byte aligned and heap blocks carry Eigen's own alignment header, so
 # a user compiled for plain x86-64 would lay out Pose and free Points differently. The installed
-# interface fixes both alignments to the library's values (any ISA can use a larger alignment).
-set(GMMX_EIGEN_ALIGN_FLAGS "")
-if(GMMX_NATIVE)
-  set(GMMX_EIGEN_ALIGN_FLAGS -march=native)
-endif()
-try_run(GMMX_EIGEN_ALIGN_RUN GMMX_EIGEN_ALIGN_COMPILED ${CMAKE_CURRENT_BINARY_DIR}/eigen-alignment
-        ${CMAKE_CURRENT_LIST_DIR}/templates/eigen_alignment.cpp
-        COMPILE_DEFINITIONS ${GMMX_EIGEN_ALIGN_FLAGS} LINK_LIBRARIES Eigen3::Eigen
-        RUN_OUTPUT_VARIABLE GMMX_EIGEN_ALIGN)
-if(NOT GMMX_EIGEN_ALIGN_COMPILED OR NOT GMMX_EIGEN_ALIGN_RUN EQUAL 0)
-  message(FATAL_ERROR "cannot determine Eigen's alignment (cmake/templates/eigen_alignment.cpp)")
-endif()
-list(GET GMMX_EIGEN_ALIGN 0 GMMX_EIGEN_MAX_ALIGN)
-list(GET GMMX_EIGEN_ALIGN 1 GMMX_EIGEN_STATIC_ALIGN)
-set(GMMX_EIGEN_DEFINITIONS EIGEN_MAX_ALIGN_BYTES=${GMMX_EIGEN_MAX_ALIGN} EIGEN_MAX_STATIC_ALIGN_BYTES=${GMMX_EIGEN_STATIC_ALIGN})
+# interface fixes both alignments to the library's values (cmake/GmmxIsa.cmake; any ISA can use a
+# larger alignment).
 target_compile_definitions(gmmx_shared INTERFACE ${GMMX_EIGEN_DEFINITIONS})
 set_target_properties(gmmx_shared PROPERTIES OUTPUT_NAME gmmx EXPORT_NAME gmmx
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})

@@ -1,6 +1,12 @@
 # One place that sets gmmx's own compile options: warnings as errors, frame pointers for perf,
 # the target CPU and the sanitizers. Third-party code never sees these flags.
+# ARCH flags: the target CPU of this target instead of GMMX_ARCH_FLAGS (cmake/GmmxIsa.cmake), for
+# the fallback's ISA variants.
 function(gmmx_set_target_properties target)
+  cmake_parse_arguments(ARG "" "" "ARCH" ${ARGN})
+  if(NOT ARG_ARCH)
+    set(ARG_ARCH ${GMMX_ARCH_FLAGS})
+  endif()
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wunused -Woverloaded-virtual
     -Wnull-dereference -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough -Werror
@@ -12,9 +18,7 @@ function(gmmx_set_target_properties target)
     # unit; on a CPU narrower than the vector (AVX2 for a 16-lane float vector) GCC notes that the
     # ABI of such a call differs from an AVX-512 build's. Nothing crosses a library boundary.
     -Wno-psabi)
-  if(GMMX_NATIVE)
-    target_compile_options(${target} PRIVATE -march=native)
-  endif()
+  target_compile_options(${target} PRIVATE ${ARG_ARCH})
   if(GMMX_SANITIZE)
     # GCC 12 reports false -Wmaybe-uninitialized in Eigen's AVX-512 reductions once the sanitizers
     # change inlining; the release build keeps the warning as an error.

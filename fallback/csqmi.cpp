@@ -5,7 +5,7 @@
 
 #include "kernels/csqmi.h"
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 
 void csqmi_beams(const rt::CsqmiGrid& grid, std::span<const float> endpoints,
                  std::span<const float> beams, int n_steps, float delta, float r_max, float inv_4s2, int band,
@@ -26,4 +26,4 @@ void csqmi_beams(const rt::CsqmiGrid& grid, std::span<const float> endpoints,
   });
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

@@ -14,7 +14,7 @@
 #include "kernels/em_step.h"
 #include "kernels/gmm_sample.h"
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 namespace {
 
 /// Points per SIMD block: the float partial sums span at most this many points before they are
@@ -270,4 +270,4 @@ void em_step(const EmStepArgs& a) {
   }
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

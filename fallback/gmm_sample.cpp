@@ -8,7 +8,7 @@
 // samples vectorises (16 samples per AVX-512 vector).
 #include "kernels/gmm_sample.h"
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 
 void sample_component_range(const rt::SampleBatch& batch, std::size_t m, std::uint32_t j0, std::uint32_t j1, float* out) {
   // Locals, not the batch or the factor array: the stores to out could alias those, which would
@@ -40,4 +40,4 @@ void gmm_sample(const rt::SampleBatch& batch, std::span<float> out) {
   });
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

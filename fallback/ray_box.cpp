@@ -6,7 +6,7 @@
 
 #include "kernels/ray_box.h"
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 
 void ray_box(const rt::RayBoxBatch& batch, std::span<const std::uint32_t> origin_of,
              std::span<std::uint32_t> masks) {
@@ -30,4 +30,4 @@ void ray_box(const rt::RayBoxBatch& batch, std::span<const std::uint32_t> origin
                     [&](const tbb::blocked_range<std::size_t>& r) { body(r.begin(), r.end()); });
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

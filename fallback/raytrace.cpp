@@ -25,7 +25,7 @@
   } while (0)
 #include "kernels/raytrace.h"
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 
 namespace {
 
@@ -536,4 +536,4 @@ rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt:
   return st;
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

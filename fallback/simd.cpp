@@ -1,6 +1,6 @@
 #include "fallback/simd.h"
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 
 std::string_view simd_isa() {
 #if defined(__AVX512F__)
@@ -30,4 +30,4 @@ int simd_float_lanes() {
 #endif
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

@@ -1,18 +1,32 @@
 #include "runtime/build_info.h"
 
-#include "fallback/simd.h"
+#include <cstdlib>
+
+#include "fallback/dispatch.h"
 #include "runtime/runtime.h"
 
 namespace gmmx::rt {
-const BuildInfo& build_info() {
-  static const BuildInfo info{detail::kVersion, detail::kGitDescribe, GMMX_BUILD_TYPE, fallback::simd_isa(),
-                              GMMX_NATIVE_BUILD != 0,
+namespace {
+BuildInfo make_build_info() {
+  BuildInfo b{detail::kVersion, detail::kGitDescribe, GMMX_BUILD_TYPE, GMMX_NATIVE_BUILD != 0 ? "native" : "x86-64-v2",
+              {}, {}, {}, GMMX_NATIVE_BUILD != 0,
 #ifdef GMMX_HAVE_OPENCL
-                              true
+              true
 #else
-                              false
+              false
 #endif
   };
+  for (const fallback::IsaLevel& l : fallback::compiled_isas())
+    b.compiled_isas += (b.compiled_isas.empty() ? "" : " ") + std::string(l.name);
+  const fallback::IsaLevel active = fallback::active_isa();
+  b.active_isa = active.name;
+  b.active_simd = active.simd;
+  return b;
+}
+}  // namespace
+
+const BuildInfo& build_info() {
+  static const BuildInfo info = make_build_info();
   return info;
 }
 
@@ -36,8 +50,17 @@ std::string cpu_features() {
 std::string describe_build() {
   const BuildInfo& b = build_info();
   std::string s = "gmmx " + std::string(b.version) + " (" + std::string(b.git_describe) + ")\n";
-  s += "build: " + std::string(b.build_type) + ", fallback ISA " + std::string(b.compiled_isa) +
-       (b.native ? " (-march=native)" : " (portable)") + "\n";
+  s += "build: " + std::string(b.build_type) + ", " + (b.native ? "-march=native" : "portable (x86-64-v2)") + "\n";
+  // The fallback's level, chosen at run time, and every compiled one with what it needs.
+  const fallback::IsaLevel active = fallback::active_isa();
+  s += "fallback ISA " + b.active_isa + " (" + std::string(active.march) + ", " + b.active_simd + ", " +
+       std::to_string(active.float_lanes) + " float lanes), chosen at run time";
+  const char* env = std::getenv("GMMX_ISA");
+  if (env != nullptr && *env != '\0') s += " by GMMX_ISA=" + std::string(env);
+  s += "\ncompiled ISA levels:";
+  for (const fallback::IsaLevel& l : fallback::compiled_isas())
+    s += " " + std::string(l.name) + " (" + std::string(l.march) + (l.supported ? ")" : ", not on this CPU)");
+  s += "\n";
   s += "cpu: " + cpu_features() + "\n";
   if (!b.opencl) return s + "opencl: not compiled in (GMMX_WITH_OPENCL=OFF)";
   std::string error;

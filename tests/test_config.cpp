@@ -2,6 +2,8 @@
 // struct's own field count), values round-trip, bad files are rejected naming the key, enum names
 // agree with the parsers the command line uses, and the CLI's --config / --dump-config / --version.
 #include <fstream>
+#include <sstream>
+#include <string>
 #include <type_traits>
 #include <utility>
 
@@ -234,9 +236,29 @@ TEST(ConfigCli, VersionNamesTheBuild) {
   ASSERT_EQ(test::run_command(std::string(GMMX_CLI) + " --version", &out), 0);
   const rt::BuildInfo& b = rt::build_info();
   EXPECT_THAT(out, ::testing::HasSubstr("gmmx " + std::string(b.version) + " (" + std::string(b.git_describe) + ")"));
-  EXPECT_THAT(out, ::testing::HasSubstr("fallback ISA " + std::string(b.compiled_isa)));
+  EXPECT_THAT(out, ::testing::HasSubstr("fallback ISA " + b.active_isa + " ("));
+  EXPECT_THAT(out, ::testing::HasSubstr(b.active_simd));
+  std::istringstream levels(b.compiled_isas);
+  for (std::string level; levels >> level;) EXPECT_THAT(out, ::testing::HasSubstr(" " + level + " ("));
   EXPECT_THAT(out, ::testing::HasSubstr(b.opencl ? "opencl: compiled in" : "opencl: not compiled in"));
   EXPECT_NE(b.git_describe, "");
+}
+
+// GMMX_ISA picks the fallback's level; a level that is no ISA, or one this build or CPU lacks, is a
+// clear error before any command runs.
+TEST(ConfigCli, GmmxIsaSelectsTheFallbackLevel) {
+  std::string out;
+  ASSERT_EQ(test::run_command("GMMX_ISA=baseline " + std::string(GMMX_CLI) + " --version", &out), 0) << out;
+  EXPECT_THAT(out, ::testing::HasSubstr("fallback ISA baseline (x86-64-v2, "));
+  EXPECT_THAT(out, ::testing::HasSubstr("chosen at run time by GMMX_ISA=baseline"));
+  EXPECT_NE(test::run_command("GMMX_ISA=avx3 " + std::string(GMMX_CLI) + " --version 2>&1", &out), 0);
+  EXPECT_THAT(out, ::testing::HasSubstr("gmmx: error: GMMX_ISA=avx3: not an ISA level (one of baseline, avx2, avx512, native"));
+  EXPECT_NE(test::run_command("GMMX_ISA=avx3 " + std::string(GMMX_CLI) + " fit --synthetic --out - 2>&1", &out), 0);
+  EXPECT_THAT(out, ::testing::HasSubstr("GMMX_ISA=avx3: not an ISA level"));
+  if (rt::build_info().compiled_isas.find("native") == std::string::npos) {
+    EXPECT_NE(test::run_command("GMMX_ISA=native " + std::string(GMMX_CLI) + " --version 2>&1", &out), 0);
+    EXPECT_THAT(out, ::testing::HasSubstr("GMMX_ISA=native: not compiled in this build"));
+  }
 }
 
 }  // namespace

@@ -50,7 +50,9 @@ def default_config(command: str) -> Dict[str, Any]:
 
 
 def build_info() -> Dict[str, Any]:
-    """Version, git revision, build type, the CPU fallback's ISA, OpenCL support, this CPU's features."""
+    """Version, git revision, build type, arch (what the build targets), the CPU fallback's ISA levels
+    (compiled_isas) and the one it runs (isa, chosen at run time or by GMMX_ISA; isa_simd its vector
+    ISA), OpenCL support, this CPU's features."""
     return _gmmx._build_info()
 
 

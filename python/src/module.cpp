@@ -446,7 +446,10 @@ PYBIND11_MODULE(_gmmx, m) {
     d["version"] = std::string(b.version);
     d["git_describe"] = std::string(b.git_describe);
     d["build_type"] = std::string(b.build_type);
-    d["compiled_isa"] = std::string(b.compiled_isa);
+    d["arch"] = std::string(b.arch);
+    d["compiled_isas"] = b.compiled_isas;
+    d["isa"] = b.active_isa;
+    d["isa_simd"] = b.active_simd;
     d["native"] = b.native;
     d["opencl"] = b.opencl;
     d["cpu_features"] = rt::cpu_features();

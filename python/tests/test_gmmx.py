@@ -250,4 +250,5 @@ def test_a_short_exploration_returns_its_summary(tmp_path):
 def test_build_info():
     b = gmmx.build_info()
     assert b["version"] == gmmx.__version__
-    assert b["git_describe"] and b["compiled_isa"]
+    assert b["git_describe"] and b["isa_simd"]
+    assert b["isa"] in b["compiled_isas"].split()

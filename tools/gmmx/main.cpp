@@ -133,6 +133,13 @@ void print_profile(const Globals& globals, const rt::Runtime& runtime) {
 
 int main(int argc, char** argv) {
   using namespace gmmx::cli;
+  // The CPU fallback's ISA level is chosen here, once: a bad GMMX_ISA fails every command at once.
+  try {
+    gmmx::rt::build_info();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "gmmx: error: %s\n", e.what());
+    return 1;
+  }
   CLI::App app{"gmmx: communication-efficient 3D exploration with Gaussian mixture model maps"};
   app.require_subcommand(1);
   app.fallthrough();
