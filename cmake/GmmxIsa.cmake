@@ -2,7 +2,7 @@
 #
 # GMMX_NATIVE=ON (developer builds): everything with -march=native. GMMX_NATIVE=OFF (tools/package):
 # everything for x86-64-v2, so the program runs on any x86-64 CPU of the last 15 years. In both, the
-# CPU fallback (fallback/*.cpp, the SIMD kernels) is compiled once per ISA level of GMMX_FALLBACK_ISAS
+# CPU fallback (fallback/*.cpp, the SIMD kernels) is compiled once per ISA level of GMMX_ISA_LEVELS
 # into namespace gmmx::fallback::isa_<level>, and fallback/dispatch.cpp picks one variant at run time
 # (the best this CPU supports, or GMMX_ISA): a portable package still runs its kernels with AVX2 or
 # AVX-512 where the CPU has them.
@@ -24,20 +24,25 @@ else()
   set(GMMX_ARCH_FLAGS ${GMMX_ISA_FLAGS_baseline})
 endif()
 
-# The levels compiled by default: the portable ones the compiler supports, and in a native build
-# native too (chosen by default there; the others are compiled so that their tests run in every
-# build). -DGMMX_FALLBACK_ISAS=native makes a native build compile the fallback once.
-set(_levels baseline avx2)
+# The levels compiled (GMMX_ISA_LEVELS): GMMX_FALLBACK_ISAS when set, else the portable levels the
+# compiler supports and, in a native build, native too (chosen by default there; the others are
+# compiled so that their tests run in every build). -DGMMX_FALLBACK_ISAS=native makes a native build
+# compile the fallback once.
+set(GMMX_FALLBACK_ISAS "" CACHE STRING
+    "ISA levels the CPU fallback is compiled for, chosen at run time (baseline;avx2;avx512;native; empty: all the compiler supports)")
 check_cxx_compiler_flag(-march=x86-64-v4 GMMX_COMPILER_HAS_X86_64_V4)
-if(GMMX_COMPILER_HAS_X86_64_V4)
-  list(APPEND _levels avx512)
+if(GMMX_FALLBACK_ISAS)
+  set(GMMX_ISA_LEVELS ${GMMX_FALLBACK_ISAS})
+else()
+  set(GMMX_ISA_LEVELS baseline avx2)
+  if(GMMX_COMPILER_HAS_X86_64_V4)
+    list(APPEND GMMX_ISA_LEVELS avx512)
+  endif()
+  if(GMMX_NATIVE)
+    list(APPEND GMMX_ISA_LEVELS native)
+  endif()
 endif()
-if(GMMX_NATIVE)
-  list(APPEND _levels native)
-endif()
-set(GMMX_FALLBACK_ISAS "${_levels}" CACHE STRING
-    "ISA levels the CPU fallback is compiled for (baseline;avx2;avx512;native), chosen at run time")
-foreach(level IN LISTS GMMX_FALLBACK_ISAS)
+foreach(level IN LISTS GMMX_ISA_LEVELS)
   if(NOT DEFINED GMMX_ISA_FLAGS_${level})
     message(FATAL_ERROR "GMMX_FALLBACK_ISAS: unknown ISA level '${level}' (baseline, avx2, avx512, native)")
   endif()
@@ -45,9 +50,6 @@ foreach(level IN LISTS GMMX_FALLBACK_ISAS)
     message(FATAL_ERROR "GMMX_FALLBACK_ISAS: 'native' needs GMMX_NATIVE=ON (a portable build must not depend on the build machine)")
   endif()
 endforeach()
-if(NOT GMMX_FALLBACK_ISAS)
-  message(FATAL_ERROR "GMMX_FALLBACK_ISAS is empty")
-endif()
 if(CMAKE_INTERPROCEDURAL_OPTIMIZATION)
   message(FATAL_ERROR "gmmx: the fallback's ISA variants are plain relocatable objects; LTO is not supported")
 endif()
@@ -66,10 +68,10 @@ endif()
 list(GET GMMX_EIGEN_ALIGN 0 GMMX_EIGEN_MAX_ALIGN)
 list(GET GMMX_EIGEN_ALIGN 1 GMMX_EIGEN_STATIC_ALIGN)
 set(GMMX_EIGEN_DEFINITIONS EIGEN_MAX_ALIGN_BYTES=${GMMX_EIGEN_MAX_ALIGN} EIGEN_MAX_STATIC_ALIGN_BYTES=${GMMX_EIGEN_STATIC_ALIGN})
-message(STATUS "gmmx: ${GMMX_ARCH_FLAGS}, fallback ISA levels ${GMMX_FALLBACK_ISAS}, Eigen alignment ${GMMX_EIGEN_MAX_ALIGN}/${GMMX_EIGEN_STATIC_ALIGN}")
+message(STATUS "gmmx: ${GMMX_ARCH_FLAGS}, fallback ISA levels ${GMMX_ISA_LEVELS}, Eigen alignment ${GMMX_EIGEN_MAX_ALIGN}/${GMMX_EIGEN_STATIC_ALIGN}")
 
 # gmmx_add_isa_variants(target SOURCES src... DISPATCH src... LINK lib...)
-# Makes the static library `target` from one variant of SOURCES per level of GMMX_FALLBACK_ISAS and
+# Makes the static library `target` from one variant of SOURCES per level of GMMX_ISA_LEVELS and
 # the DISPATCH sources (compiled once, main flags). Each variant is an object library compiled with
 # that level's -march and GMMX_FALLBACK_ISA=isa_<level> (the namespace its sources define their entry
 # points in) and GMMX_FALLBACK_ISA_NAME="<level>", then linked into one relocatable object
@@ -81,7 +83,7 @@ function(gmmx_add_isa_variants target)
   cmake_parse_arguments(ARG "" "" "SOURCES;DISPATCH;LINK" ${ARGN})
   set(objects "")
   set(levels "")
-  foreach(level IN LISTS GMMX_FALLBACK_ISAS)
+  foreach(level IN LISTS GMMX_ISA_LEVELS)
     set(variant ${target}_${level})
     add_library(${variant} OBJECT ${ARG_SOURCES})
     target_link_libraries(${variant} PRIVATE ${ARG_LINK})
@@ -102,7 +104,7 @@ function(gmmx_add_isa_variants target)
   endforeach()
   add_library(${target} STATIC ${ARG_DISPATCH} ${objects})
   target_link_libraries(${target} PUBLIC ${ARG_LINK})
-  # The dispatcher's list of variants: X(level) for each level, in GMMX_FALLBACK_ISAS order.
+  # The dispatcher's list of variants: X(level) for each level, in GMMX_ISA_LEVELS order.
   list(TRANSFORM levels PREPEND "X(")
   list(TRANSFORM levels APPEND ")")
   list(JOIN levels " " levels_x)

@@ -91,7 +91,7 @@ const Variant& checked(std::string_view level, const std::string& what) {
   if (v == nullptr) throw std::invalid_argument(what + ": not compiled in this build (compiled: " + compiled_names() + ")");
   if (!cpu_supports(level))
     throw std::invalid_argument(what + ": this CPU does not support " + std::string(march_of(level)) +
-                                " (GMMX_FALLBACK_ISAS compiled: " + compiled_names() + ")");
+                                " (compiled: " + compiled_names() + ")");
   return *v;
 }
 

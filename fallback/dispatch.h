@@ -1,6 +1,6 @@
 #pragma once
 // Run-time choice of the CPU fallback's ISA variant. cmake/GmmxIsa.cmake compiles every
-// fallback/*.cpp once per ISA level of GMMX_FALLBACK_ISAS, each into namespace
+// fallback/*.cpp once per ISA level (GMMX_FALLBACK_ISAS), each into namespace
 // gmmx::fallback::isa_<level> (the `namespace gmmx::fallback::GMMX_FALLBACK_ISA` of each file);
 // fallback/dispatch.cpp defines the gmmx::fallback:: entry points the headers declare, each a call
 // through the table of the variant chosen once, on first use.
@@ -43,7 +43,7 @@ struct IsaLevel {
   int float_lanes = 0;     ///< its simd_float_lanes(); 0 when not supported
 };
 
-/// The compiled levels, in GMMX_FALLBACK_ISAS order.
+/// The compiled levels, in build order (cmake/GmmxIsa.cmake).
 std::vector<IsaLevel> compiled_isas();
 
 /// The level every fallback call runs, chosen on first use: GMMX_ISA when set (and not "auto"),
