@@ -50,6 +50,11 @@ foreach(level IN LISTS GMMX_ISA_LEVELS)
                          SKIP_REGULAR_EXPRESSION "GMMX_ISA=${level}: this CPU does not support" TIMEOUT 600)
   endforeach()
 endforeach()
+# A portable build has AVX code only inside the variants: no global function outside them uses it.
+if(NOT GMMX_NATIVE AND "avx2" IN_LIST GMMX_ISA_LEVELS)
+  add_test(NAME isa_no_avx_outside_variants COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_isa_leaks.py
+           $<TARGET_FILE:gmmx> $<TARGET_FILE:gmmx_shared>)
+endif()
 
 # The include direction of the layout (kernels/ <- fallback/ <- runtime/ <- pipeline/, onboard never
 # harness): the tree must pass, and each rule must catch a planted violation.
