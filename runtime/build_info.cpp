@@ -16,8 +16,10 @@ BuildInfo make_build_info() {
               false
 #endif
   };
-  for (const fallback::IsaLevel& l : fallback::compiled_isas())
-    b.compiled_isas += (b.compiled_isas.empty() ? "" : " ") + std::string(l.name);
+  for (const fallback::IsaLevel& l : fallback::compiled_isas()) {
+    if (!b.compiled_isas.empty()) b.compiled_isas += ' ';
+    b.compiled_isas += l.name;  // appended, not concatenated: GCC 12 warns falsely (-Wrestrict) on "" + string
+  }
   const fallback::IsaLevel active = fallback::active_isa();
   b.active_isa = active.name;
   b.active_simd = active.simd;
@@ -59,7 +61,7 @@ std::string describe_build() {
   if (env != nullptr && *env != '\0') s += " by GMMX_ISA=" + std::string(env);
   s += "\ncompiled ISA levels:";
   for (const fallback::IsaLevel& l : fallback::compiled_isas())
-    s += " " + std::string(l.name) + " (" + std::string(l.march) + (l.supported ? ")" : ", not on this CPU)");
+    s.append(" ").append(l.name).append(" (").append(l.march).append(l.supported ? ")" : ", not on this CPU)");
   s += "\n";
   s += "cpu: " + cpu_features() + "\n";
   if (!b.opencl) return s + "opencl: not compiled in (GMMX_WITH_OPENCL=OFF)";
