@@ -141,6 +141,10 @@ std::size_t em_window_scratch_size(const rt::EmWindow& w) { return active().kern
 void em_step_window(const EmStepArgs& args, std::uint32_t window, std::span<double> scratch, bool parallel_chunks) {
   active().kernels->em_step_window(args, window, scratch, parallel_chunks);
 }
+rt::KMeansMoments kmeans(const float* xyz, std::size_t n, std::size_t components, std::span<const double> uniforms,
+                         int lloyd_iterations, double nk_epsilon) {
+  return active().kernels->kmeans(xyz, n, components, uniforms, lloyd_iterations, nk_epsilon);
+}
 void gmm_sample(const rt::SampleBatch& batch, std::span<float> out) { active().kernels->gmm_sample(batch, out); }
 void sample_component_range(const rt::SampleBatch& batch, std::size_t m, std::uint32_t j0, std::uint32_t j1, float* out) {
   active().kernels->sample_component_range(batch, m, j0, j1, out);

@@ -14,13 +14,14 @@
 #include "fallback/csqmi.h"
 #include "fallback/em_step.h"
 #include "fallback/gmm_sample.h"
+#include "fallback/kmeans.h"
 #include "fallback/ray_box.h"
 #include "fallback/raytrace.h"
 #include "fallback/simd.h"
 
 #define GMMX_FALLBACK_ENTRY_POINTS(X)                              \
   X(em_step) X(em_window_scratch_size) X(em_step_window)           \
-  X(gmm_sample) X(sample_component_range)                          \
+  X(kmeans) X(gmm_sample) X(sample_component_range)                \
   X(raytrace_mark) X(raytrace_mark_samples) X(raytrace_apply)      \
   X(csqmi_beams) X(ray_box)                                        \
   X(simd_isa) X(simd_float_lanes)

@@ -9,7 +9,7 @@
 
 #include <Eigen/Core>
 
-namespace gmmx::fallback {
+namespace gmmx::fallback::GMMX_FALLBACK_ISA {  // one variant per ISA level (fallback/dispatch.h)
 namespace {
 
 std::size_t uniform_index(double u, std::size_t n) {
@@ -289,4 +289,4 @@ rt::KMeansMoments kmeans(const float* xyz, std::size_t n, std::size_t components
   return k.moments(nk_epsilon);
 }
 
-}  // namespace gmmx::fallback
+}  // namespace gmmx::fallback::GMMX_FALLBACK_ISA

@@ -44,8 +44,8 @@ add_subdirectory(install)
 # backend once more under each compiled level (GMMX_ISA=level); a level this CPU cannot run is
 # reported as skipped. test_fallback_isa compares the variants with each other directly.
 foreach(level IN LISTS GMMX_ISA_LEVELS)
-  foreach(t test_em_step test_raytrace test_ray_box test_gmm_sample test_csqmi)
-    add_test(NAME isa_${level}.${t} COMMAND ${t} "--gtest_filter=*/cpu:EmStepCpu.*:CsqmiMath.*")
+  foreach(t test_em_step test_raytrace test_ray_box test_gmm_sample test_csqmi test_mapping_fit)
+    add_test(NAME isa_${level}.${t} COMMAND ${t} "--gtest_filter=*/cpu:EmStepCpu.*:CsqmiMath.*:Kmeans.*")
     set_tests_properties(isa_${level}.${t} PROPERTIES ENVIRONMENT "GMMX_ISA=${level};GMMX_CACHE_DIR=${CMAKE_BINARY_DIR}/cache"
                          SKIP_REGULAR_EXPRESSION "GMMX_ISA=${level}: this CPU does not support" TIMEOUT 600)
   endforeach()

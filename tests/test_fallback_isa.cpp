@@ -1,8 +1,8 @@
 // The CPU fallback's ISA variants (fallback/dispatch.h, cmake/GmmxIsa.cmake): each compiled level
 // this CPU runs is compiled for its instruction set and computes what the baseline level computes,
 // bit for bit where the kernel's arithmetic is fixed (ray-box: no contraction-sensitive sums), within
-// rounding where fused multiply-adds may differ (sampling). The kernels' reference tests run under
-// every level too (ctest isa_<level>.*).
+// rounding where fused multiply-adds may differ (sampling, k-means moments). The kernels' reference
+// tests run under every level too (ctest isa_<level>.*).
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -37,9 +37,13 @@ TEST(FallbackIsa, EachLevelIsCompiledForItsInstructionSet) {
   for (const IsaLevel& l : levels) {
     if (!l.supported) continue;
     // simd_isa() reports the compiler's target macros inside the variant.
-    if (l.name == "baseline") EXPECT_EQ(l.simd, "sse4.2");
-    if (l.name == "avx2") EXPECT_EQ(l.simd, "avx2+fma");
-    if (l.name == "avx512") EXPECT_EQ(l.simd, "avx512f");
+    if (l.name == "baseline") {
+      EXPECT_EQ(l.simd, "sse4.2");
+    } else if (l.name == "avx2") {
+      EXPECT_EQ(l.simd, "avx2+fma");
+    } else if (l.name == "avx512") {
+      EXPECT_EQ(l.simd, "avx512f");
+    }
     EXPECT_EQ(l.float_lanes, l.simd == "avx512f" ? 16 : l.simd == "sse4.2" ? 4 : 8) << l.name;
   }
   const IsaLevel active = active_isa();
@@ -59,8 +63,11 @@ TEST(FallbackIsa, UnknownOrMissingLevelsAreClearErrors) {
         }
       },
       std::invalid_argument);
-  for (const IsaLevel& l : compiled_isas())
-    if (!l.supported) EXPECT_THROW(isa_kernels(l.name), std::invalid_argument) << l.name;
+  for (const IsaLevel& l : compiled_isas()) {
+    if (!l.supported) {
+      EXPECT_THROW(isa_kernels(l.name), std::invalid_argument) << l.name;
+    }
+  }
 }
 
 TEST(FallbackIsa, RayBoxMasksBitIdenticalToBaseline) {
@@ -116,6 +123,34 @@ TEST(FallbackIsa, SamplesMatchBaselineWithinRounding) {
       worst = std::max(worst, std::abs(out[i] - expected[i]) / std::max(1.0f, std::abs(expected[i])));
     // Fused multiply-adds change the last bits of the transform and of the polynomial log/sin.
     EXPECT_LT(worst, 1e-5f) << l.name;
+  }
+}
+
+TEST(FallbackIsa, KmeansMatchesBaselineWithinRounding) {
+  if (!baseline_compiled()) GTEST_SKIP() << "GMMX_FALLBACK_ISAS has no baseline level";
+  // Five well-separated blobs, so no point lies near a tie between centres and every level finds the
+  // same partition; the sums then differ only by fused multiply-adds.
+  std::mt19937 rng(11);
+  std::normal_distribution<float> noise(0.0f, 0.3f);
+  std::vector<float> xyz;
+  for (int i = 0; i < 4000; ++i) {
+    const float k = static_cast<float>(i % 5);
+    xyz.insert(xyz.end(), {10.0f * k + noise(rng), -4.0f * k + noise(rng), 2.0f * (k - 2.0f) * (k - 2.0f) + noise(rng)});
+  }
+  const std::vector<double> uniforms{0.13, 0.71, 0.42, 0.95, 0.27};
+  const std::size_t n = xyz.size() / 3;
+  const rt::KMeansMoments expected = isa_kernels("baseline").kmeans(xyz.data(), n, 5, uniforms, 20, 1e-15);
+  ASSERT_EQ(expected.nk.size(), 5u);
+  for (double nk : expected.nk) EXPECT_NEAR(nk, 800.0, 1e-9);  // one blob a cluster
+  for (const IsaLevel& l : runnable_levels()) {
+    const rt::KMeansMoments m = isa_kernels(l.name).kmeans(xyz.data(), n, 5, uniforms, 20, 1e-15);
+    ASSERT_EQ(m.nk.size(), expected.nk.size()) << l.name;
+    EXPECT_EQ(m.any_empty, expected.any_empty) << l.name;
+    for (std::size_t k = 0; k < m.nk.size(); ++k) {
+      EXPECT_EQ(m.nk[k], expected.nk[k]) << l.name << " cluster " << k;
+      EXPECT_LT((m.means[k] - expected.means[k]).norm(), 1e-5 * (1.0 + expected.means[k].norm())) << l.name;
+      EXPECT_LT((m.scatter[k] - expected.scatter[k]).norm(), 1e-4 * (1.0 + expected.scatter[k].norm())) << l.name;
+    }
   }
 }
 
