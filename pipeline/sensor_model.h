@@ -5,6 +5,8 @@
 // evaluation's entropy grid, the reconstruction reference and OctoMap exports. Components take it
 // from their owner (the onboard module, a harness or a command) instead of keeping copies.
 
+#include <string>
+
 #include "runtime/raytrace.h"
 
 namespace gmmx {
@@ -21,8 +23,8 @@ struct SensorModel {
   double p_clamp_max = 0.971;   ///< upper clamp, keeps occupied cells able to become free again
   double p_occupied = 0.5;      ///< occupied iff known and p > this (OctoMap's occupancy threshold)
 
-  /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  /// Throws std::invalid_argument "path.field: must be RANGE, got VALUE" (pipeline/field_check.h).
+  void validate(const std::string& path = "SensorModel") const;
   rt::LogOddsParams log_odds_params() const;
   /// logit(p_occupied).
   float occupied_threshold_log_odds() const;

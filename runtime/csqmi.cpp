@@ -12,6 +12,8 @@
 
 namespace gmmx::rt {
 
+static_assert(kCsqmiMaxBandCells == GMMX_CSQMI_MAX_BAND - 1, "runtime/csqmi.h states the kernels' band limit");
+
 #ifdef GMMX_HAVE_OPENCL
 // runtime/csqmi_cl.cpp
 void csqmi_cl(ClContext& ctx, const CsqmiGrid& grid, std::span<const float> endpoints, std::span<const float> beams,

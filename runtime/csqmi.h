@@ -34,7 +34,9 @@ struct CsqmiParams {
 
 /// Samples per beam, floor(r_max / delta) (delta from params/grid).
 int csqmi_steps(const CsqmiParams& params, float resolution_m);
-/// The band actually used (validated, <= kernels' GMMX_CSQMI_MAX_BAND - 1).
+/// The widest band the kernels take (their GMMX_CSQMI_MAX_BAND - 1), for configs to check against.
+inline constexpr int kCsqmiMaxBandCells = 63;
+/// The band actually used (validated, <= kCsqmiMaxBandCells).
 int csqmi_band(const CsqmiParams& params, float resolution_m);
 /// K(d delta) = exp(-(d delta)^2 / (4 s^2)), d = 0..band.
 std::vector<float> csqmi_kernel_weights(const CsqmiParams& params, float resolution_m);

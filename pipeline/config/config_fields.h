@@ -10,7 +10,9 @@
 
 #include "pipeline/config/config_json.h"
 #include "pipeline/explore/explorer.h"
+#include "pipeline/field_check.h"
 #include "pipeline/map/reconstruction.h"
+#include "pipeline/replay/map_run.h"
 
 namespace gmmx::config {
 
@@ -125,6 +127,7 @@ GMMX_CONFIG_FIELDS(explore::ExplorerConfig, v("onboard", c.onboard); v("duration
                    v("home_radius_m", c.home_radius_m); v("reachable_coverage", c.reachable_coverage);
                    v("start_index", c.start_index); v("link_version", c.link_version); v("link_coding", c.link_coding);
                    v("link_novelty", c.link_novelty); v("link_rate_bps", c.link_rate_bps); v("link_quality", c.link_quality););
+GMMX_CONFIG_FIELDS(replay::MapRunConfig, v("onboard", c.onboard); v("realtime", c.realtime); v("max_frames", c.max_frames););
 GMMX_CONFIG_FIELDS(ReconstructionOptions, v("seed", c.seed); v("sample_ratio", c.sample_ratio);
                    v("max_range_m", c.max_range_m); v("max_samples", c.max_samples); v("certainty", c.certainty);
                    v("free_rays_stop", c.free_rays_stop););
@@ -134,6 +137,13 @@ GMMX_CONFIG_FIELDS(ReconstructionOptions, v("seed", c.seed); v("sample_ratio", c
 struct FitConfig {
   SensorModel sensor;
   mapping::MappingConfig mapping;
+
+  /// Throws std::invalid_argument "path.field: must be RANGE, got VALUE" (pipeline/field_check.h).
+  void validate(const std::string& path = "FitConfig") const {
+    const FieldCheck f(path);
+    sensor.validate(f.key("sensor"));
+    mapping::validate_with_r_max(mapping, sensor.r_max_m, f.key("mapping"));
+  }
 };
 template <>
 struct ConfigFields<FitConfig> {

@@ -14,6 +14,7 @@
 
 #include <tbb/task_group.h>
 
+#include "pipeline/field_check.h"
 #include "pipeline/io/input_limits.h"
 #include "pipeline/explore/link_quality.h"
 #include "pipeline/sim/reachable.h"
@@ -64,31 +65,30 @@ Box parse_bounds(const std::string& text) {
   return b;
 }
 
-void ExplorerConfig::validate() const {
-  auto positive = [](double v, const char* name) {
-    if (!(std::isfinite(v) && v > 0.0))
-      throw std::invalid_argument(std::string("ExplorerConfig.") + name + " must be positive and finite");
-  };
-  positive(duration_s, "duration_s");
-  positive(metrics_period_s, "metrics_period_s");
-  positive(home_radius_m, "home_radius_m");
-  if (!(std::isfinite(vehicle_radius_m) && vehicle_radius_m >= 0.0))
-    throw std::invalid_argument("ExplorerConfig.vehicle_radius_m must be >= 0 and finite");
-  if (!(std::isfinite(start_free_radius_m) && start_free_radius_m >= 0.0))
-    throw std::invalid_argument("ExplorerConfig.start_free_radius_m must be >= 0 and finite");
-  if (stop_after_stuck_rounds < 0) throw std::invalid_argument("ExplorerConfig.stop_after_stuck_rounds must be >= 0");
-  if (bounds && (!bounds->min.allFinite() || !bounds->max.allFinite() || bounds->empty()))
-    throw std::invalid_argument("ExplorerConfig.bounds must be finite and non-empty");
+void ExplorerConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  // The harness sets onboard.bounds (from bounds, checked below, or the world's) and onboard.seed
+  // before the run; they are checked again then.
+  onboard::OnboardConfig o = onboard;
+  o.bounds = Box{Eigen::Vector3f::Constant(-1.0f), Eigen::Vector3f::Constant(1.0f)};
+  o.validate(f.key("onboard"));
+  f.positive("duration_s", duration_s);
+  // seed: every value is valid.
+  lidar.validate(f.key("lidar"));
+  if (bounds) f.box("bounds", *bounds);
+  f.positive("metrics_period_s", metrics_period_s);
+  f.non_negative("vehicle_radius_m", vehicle_radius_m);
+  f.non_negative("start_free_radius_m", start_free_radius_m);
+  f.integer("stop_after_stuck_rounds", stop_after_stuck_rounds, 0);  // 0: never
   if (after_complete == AfterComplete::Return && onboard.planner.global_frontiers.mode == planner::GlobalFrontierMode::Off)
-    throw std::invalid_argument("--after-complete return needs the global frontier memory (--global-frontiers off given)");
+    f.fail("after_complete", "return needs the global frontier memory (onboard.planner.global_frontiers.mode is off)");
+  f.positive("home_radius_m", home_radius_m);
+  f.integer("start_index", start_index, -1);  // -1: a custom pose
   if (link_version != link::kVersion && link_version != link::kVersion2)
-    throw std::invalid_argument("ExplorerConfig.link_version must be 1 or 2, not " + std::to_string(link_version));
-  link_novelty.validate();
-  link_coding.occupied.validate();
-  link_coding.free.validate();
-  if (!(std::isfinite(link_rate_bps) && link_rate_bps >= 0.0))
-    throw std::invalid_argument("ExplorerConfig.link_rate_bps must be >= 0 and finite (0: unlimited)");
-  lidar.validate();
+    f.fail("link_version", "must be 1 or 2, got " + std::to_string(link_version));
+  link_coding.validate(f.key("link_coding"));
+  link_novelty.validate(f.key("link_novelty"));
+  f.non_negative("link_rate_bps", link_rate_bps);  // 0: unlimited
 }
 
 namespace {

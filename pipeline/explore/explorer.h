@@ -91,7 +91,7 @@ struct ExplorerConfig {
   bool link_quality = false;
 
   /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  void validate(const std::string& path = "ExplorerConfig") const;
 };
 
 /// Parses "xmin,ymin,zmin,xmax,ymax,zmax" (metres); throws std::invalid_argument when a value is

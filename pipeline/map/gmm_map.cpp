@@ -12,16 +12,16 @@
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <nanoflann.hpp>
 
+#include "pipeline/field_check.h"
 #include "runtime/ray_box.h"
 
 namespace gmmx {
 
-void GmmMapConfig::validate() const {
-  if (!keyframe_half_extent_m.allFinite() || (keyframe_half_extent_m.array() < 0.0).any())
-    throw std::invalid_argument("GmmMapConfig: keyframe_half_extent_m must be finite and >= 0");
-  if (!std::isfinite(query_radius_factor) || query_radius_factor < 0.0)
-    throw std::invalid_argument("GmmMapConfig: query_radius_factor must be >= 0");
-  if (!std::isfinite(box_margin_m) || box_margin_m < 0.0f) throw std::invalid_argument("GmmMapConfig: box_margin_m must be >= 0");
+void GmmMapConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.non_negative("keyframe_half_extent_m", keyframe_half_extent_m);
+  f.non_negative("query_radius_factor", query_radius_factor);
+  f.non_negative("box_margin_m", box_margin_m);
 }
 
 std::size_t Submap::component_count() const {

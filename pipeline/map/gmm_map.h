@@ -27,6 +27,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -70,7 +71,7 @@ struct GmmMapConfig {
   SubmapCandidates candidates = SubmapCandidates::KeyframeOrigins;
 
   /// Throws std::invalid_argument on negative/non-finite values.
-  void validate() const;
+  void validate(const std::string& path = "GmmMapConfig") const;
 };
 
 /// The components of one keyframe selected by a submap query.

@@ -161,7 +161,7 @@ struct Quantisation {
 
   /// Throws std::invalid_argument naming the field: steps must be finite, mean_step_m in [1e-6, 10] m,
   /// log_sd_step and ratio_step in [1e-4, 1], ratio_floor_m in [0, 10] m, weight_bits in [4, 24].
-  void validate() const;
+  void validate(const std::string& path = "Quantisation") const;
   bool operator==(const Quantisation&) const = default;
 };
 
@@ -173,6 +173,8 @@ struct KeyframeCoding {
   Quantisation occupied{0.02, 0.3, 0.3, 8, 0.05};
   Quantisation free{0.1, 0.3, 0.3, 6, 0.1};
   bool operator==(const KeyframeCoding&) const = default;
+
+  void validate(const std::string& path = "KeyframeCoding") const;
 };
 
 /// Link format v2 keyframe message (docs/map.md): the same content as v1, quantised as `coding`

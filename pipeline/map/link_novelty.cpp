@@ -1,6 +1,8 @@
 // The novelty filter (link_novelty.h).
 #include "pipeline/map/link_novelty.h"
 
+#include "pipeline/field_check.h"
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -9,11 +11,10 @@
 
 namespace gmmx::link {
 
-void NoveltyConfig::validate() const {
-  if (!(std::isfinite(max_hellinger) && max_hellinger >= 0.0 && max_hellinger <= 1.0))
-    throw std::invalid_argument("NoveltyConfig.max_hellinger must be in [0, 1]");
-  if (!(std::isfinite(overlap_radius_m) && overlap_radius_m >= 0.0))
-    throw std::invalid_argument("NoveltyConfig.overlap_radius_m must be >= 0 and finite");
+void NoveltyConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.in("max_hellinger", max_hellinger, 0.0, 1.0);
+  f.non_negative("overlap_radius_m", overlap_radius_m);
 }
 
 double hellinger(const GaussianComponent& a, const GaussianComponent& b) {

@@ -11,6 +11,7 @@
 // The base station's map then differs from the onboard one; the base station's is what counts.
 
 #include <cstddef>
+#include <string>
 #include <vector>
 
 #include "pipeline/keyframe.h"
@@ -24,7 +25,7 @@ struct NoveltyConfig {
   /// the farthest two keyframes' components can overlap.
   double overlap_radius_m = 10.0;
   /// Throws std::invalid_argument naming the field: max_hellinger in [0, 1], overlap_radius_m >= 0.
-  void validate() const;
+  void validate(const std::string& path = "NoveltyConfig") const;
 };
 
 /// Hellinger distance of two Gaussians (the formula above, in double).

@@ -10,6 +10,7 @@
 #include <string>
 #include <tuple>
 
+#include "pipeline/field_check.h"
 #include "pipeline/io/input_limits.h"
 #include "pipeline/map/link.h"
 #include "pipeline/map/link_detail.h"
@@ -20,19 +21,19 @@ namespace gmmx::link {
 
 using namespace detail;
 
-void Quantisation::validate() const {
-  auto in = [](double v, double lo, double hi, const char* name) {
-    if (!(std::isfinite(v) && v >= lo && v <= hi))
-      throw std::invalid_argument(std::string("Quantisation.") + name + " = " + io::short_number(v) + " is outside [" +
-                                  io::short_number(lo) + ", " + io::short_number(hi) + "]");
-  };
-  in(mean_step_m, kMinMeanStepM, kMaxMeanStepM, "mean_step_m");
-  in(log_sd_step, kMinShapeStep, kMaxShapeStep, "log_sd_step");
-  in(ratio_step, kMinShapeStep, kMaxShapeStep, "ratio_step");
-  in(ratio_floor_m, 0.0, kMaxRatioFloorM, "ratio_floor_m");
-  if (weight_bits < kMinWeightBits || weight_bits > kMaxWeightBits)
-    throw std::invalid_argument("Quantisation.weight_bits = " + std::to_string(weight_bits) + " is outside [" +
-                                std::to_string(kMinWeightBits) + ", " + std::to_string(kMaxWeightBits) + "]");
+void Quantisation::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.in("mean_step_m", mean_step_m, kMinMeanStepM, kMaxMeanStepM);
+  f.in("log_sd_step", log_sd_step, kMinShapeStep, kMaxShapeStep);
+  f.in("ratio_step", ratio_step, kMinShapeStep, kMaxShapeStep);
+  f.in("ratio_floor_m", ratio_floor_m, 0.0, kMaxRatioFloorM);
+  f.integer("weight_bits", weight_bits, kMinWeightBits, kMaxWeightBits);
+}
+
+void KeyframeCoding::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  occupied.validate(f.key("occupied"));
+  free.validate(f.key("free"));
 }
 
 namespace v2 {
@@ -430,8 +431,7 @@ void decode_components(rc::Decoder& d, const GmmHeader& h, const Eigen::Vector3d
 }  // namespace
 
 std::vector<std::uint8_t> encode_keyframe_v2(const Keyframe& k, const KeyframeCoding& coding) {
-  coding.occupied.validate();
-  coding.free.validate();
+  coding.validate();
   if (!std::isfinite(k.t)) fail(LinkError::Code::InvalidContent, "keyframe time is not finite");
   const Eigen::Vector3d origin = k.T_W_S.translation();
   const PreparedGmm occupied = prepare(k.occupied, coding.occupied, origin, "occupied");

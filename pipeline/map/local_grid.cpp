@@ -7,6 +7,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "pipeline/field_check.h"
+#include "pipeline/io/input_limits.h"
 #include "runtime/runtime.h"
 
 namespace gmmx {
@@ -19,23 +21,21 @@ Eigen::Vector3i LocalGridConfig::dims() const {
   return d;
 }
 
-void LocalGridConfig::validate_lattice() const {
-  if (!(resolution_m > 0.0f) || !std::isfinite(resolution_m)) {
-    throw std::invalid_argument("LocalGridConfig: resolution_m must be finite and > 0, got " + std::to_string(resolution_m));
-  }
-  if (!lattice_anchor_m.allFinite()) throw std::invalid_argument("LocalGridConfig: lattice_anchor_m is not finite");
+void LocalGridConfig::validate_lattice(const std::string& path) const {
+  const FieldCheck f(path);
+  f.positive("resolution_m", resolution_m);
+  f.finite("lattice_anchor_m", lattice_anchor_m);
 }
 
-void LocalGridConfig::validate() const {
-  validate_lattice();
-  if (!size_m.allFinite() || (size_m.array() <= 0.0f).any()) {
-    throw std::invalid_argument("LocalGridConfig: size_m must be finite and > 0 per axis");
-  }
+void LocalGridConfig::validate(const std::string& path) const {
+  validate_lattice(path);
+  const FieldCheck f(path);
+  f.positive("size_m", size_m);
   const double cells = static_cast<double>(size_m.x() / resolution_m) * static_cast<double>(size_m.y() / resolution_m) *
                        static_cast<double>(size_m.z() / resolution_m);
-  if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max())) {
-    throw std::invalid_argument("LocalGridConfig: more than 2^31 - 1 cells");
-  }
+  if (cells > static_cast<double>(std::numeric_limits<std::int32_t>::max()))
+    f.fail("size_m", "holds " + io::short_number(cells) + " cells at resolution_m = " + io::short_number(resolution_m) +
+                         ", more than 2^31 - 1");
 }
 
 namespace {

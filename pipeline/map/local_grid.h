@@ -11,6 +11,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -39,9 +40,9 @@ struct LocalGridConfig {
   Eigen::Vector3i dims() const;
   /// Throws std::invalid_argument on non-positive/non-finite sizes or resolution, or more than 2^31
   /// cells.
-  void validate() const;
+  void validate(const std::string& path = "LocalGridConfig") const;
   /// The same without size_m (for grids that cover a given box).
-  void validate_lattice() const;
+  void validate_lattice(const std::string& path = "LocalGridConfig") const;
 };
 
 /// One box of b_{t+1} \ b_t after a recenter.

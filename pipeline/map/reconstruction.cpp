@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "pipeline/field_check.h"
 #include "pipeline/map/gmm_sampling.h"
 #include "runtime/raytrace.h"
 
@@ -16,11 +17,11 @@ ReconstructionCertainty parse_reconstruction_certainty(const std::string& text) 
   throw std::invalid_argument("reconstruction certainty must be observation or clamped, got '" + text + "'");
 }
 
-void ReconstructionOptions::validate() const {
-  if (!std::isfinite(sample_ratio) || sample_ratio < 0.0)
-    throw std::invalid_argument("ReconstructionOptions: sample_ratio must be finite and >= 0");
-  if (!std::isfinite(max_range_m)) throw std::invalid_argument("ReconstructionOptions: max_range_m must be finite");
-  if (max_samples == 0) throw std::invalid_argument("ReconstructionOptions: max_samples must be positive");
+void ReconstructionOptions::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.non_negative("sample_ratio", sample_ratio);
+  f.finite("max_range_m", max_range_m);  // <= 0: no cut
+  f.integer("max_samples", max_samples, std::size_t{1});
 }
 
 namespace {

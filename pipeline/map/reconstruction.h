@@ -61,7 +61,7 @@ struct ReconstructionOptions {
   bool free_rays_stop = false;
 
   /// Throws std::invalid_argument on a negative or non-finite ratio or max_samples = 0.
-  void validate() const;
+  void validate(const std::string& path = "ReconstructionOptions") const;
 };
 
 struct ReconstructionStats {

@@ -181,10 +181,7 @@ void em_constants(WindowGmm& g, double floor, float* out) {
 namespace {
 
 void validate_fit(const WindowedPoints& windows, const EmConfig& config, const std::vector<WindowGmm>* init) {
-  if (config.max_iter < 1) throw std::invalid_argument("EM max_iter must be >= 1");
-  if (!(config.tol >= 0.0)) throw std::invalid_argument("EM tol must be >= 0");
-  if (!(config.reg_covar >= 0.0) || !std::isfinite(config.reg_covar))
-    throw std::invalid_argument("EM reg_covar must be finite and >= 0");
+  config.validate();
   const std::size_t W = windows.windows();
   if (windows.offsets.empty() || windows.offsets.front() != 0 ||
       windows.offsets.back() != static_cast<std::size_t>(windows.points.cols()))

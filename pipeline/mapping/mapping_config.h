@@ -4,6 +4,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <string>
 
 namespace gmmx::mapping {
 
@@ -33,6 +34,9 @@ struct EmConfig {
   /// VLP-16 (28,800 beams) holds at most 2880 points for 10 components (10 windows) and 28,800 for
   /// 100 (windowless), so its scans are fitted on every point either way.
   std::size_t max_points_per_component = 288;
+
+  /// Throws std::invalid_argument "path.field: must be RANGE, got VALUE" (pipeline/field_check.h).
+  void validate(const std::string& path = "EmConfig") const;
 };
 
 /// The mapping range r_max that splits a scan comes from the system's SensorModel
@@ -46,6 +50,13 @@ struct MappingConfig {
   /// any LiDAR's minimum range, far above float rounding of a zero vector.
   double min_range_m = 1e-3;
   EmConfig em;
+
+  /// The fields alone; min_range_m < r_max_m is checked with the sensor model (validate_with_r_max).
+  void validate(const std::string& path = "MappingConfig") const;
 };
+
+/// config.validate(mapping_path), then min_range_m < the sensor model's r_max_m, which the mapping
+/// stage needs (the sensor model itself is validated by its owner).
+void validate_with_r_max(const MappingConfig& config, double r_max_m, const std::string& mapping_path);
 
 }  // namespace gmmx::mapping

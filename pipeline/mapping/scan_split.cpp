@@ -16,10 +16,7 @@ namespace {
 
 void validate(const SensorModel& sensor, const MappingConfig& c) {
   sensor.validate();
-  if (!(c.min_range_m >= 0.0) || !(c.min_range_m < sensor.r_max_m))
-    throw std::invalid_argument("min_range_m must be >= 0 and < r_max_m");
-  if (c.windows < 1) throw std::invalid_argument("windows must be >= 1");
-  if (c.components < 1) throw std::invalid_argument("components must be >= 1");
+  validate_with_r_max(c, sensor.r_max_m, "MappingConfig");
 }
 
 /// Points per block of the split and of the azimuth sort (fixed: the output does not depend on the

@@ -6,6 +6,7 @@
 #include <string>
 #include <utility>
 
+#include "pipeline/field_check.h"
 #include "pipeline/map/reconstruction.h"
 #include "pipeline/mapping/fit_scan.h"
 #include "runtime/timer.h"
@@ -36,18 +37,17 @@ std::string to_string(NonKeyframeInsert n) {
   return "raw";
 }
 
-void OnboardConfig::validate() const {
-  sensor.validate();
-  if (!(std::isfinite(resample_ratio) && resample_ratio > 0.0))
-    throw std::invalid_argument("OnboardConfig.resample_ratio must be positive and finite");
-  if (!bounds.min.allFinite() || !bounds.max.allFinite() || bounds.empty())
-    throw std::invalid_argument("OnboardConfig.bounds must be finite and non-empty (min < max on every axis)");
-  if (complete_after_rounds < 1) throw std::invalid_argument("OnboardConfig.complete_after_rounds must be >= 1");
-  if (mapping.windows < 1) throw std::invalid_argument("OnboardConfig.mapping.windows must be >= 1");
-  if (mapping.components < 1) throw std::invalid_argument("OnboardConfig.mapping.components must be >= 1");
-  map.validate();
-  grid.validate();
-  planner.validate();
+void OnboardConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  // seed: every value is valid.
+  sensor.validate(f.key("sensor"));
+  mapping::validate_with_r_max(mapping, sensor.r_max_m, f.key("mapping"));
+  map.validate(f.key("map"));
+  grid.validate(f.key("grid"));
+  planner.validate(f.key("planner"));
+  f.positive("resample_ratio", resample_ratio);
+  f.box("bounds", bounds);
+  f.integer("complete_after_rounds", complete_after_rounds, 1);
 }
 
 namespace {

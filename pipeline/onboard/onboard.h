@@ -89,7 +89,7 @@ struct OnboardConfig {
   int complete_after_rounds = 3;
 
   /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  void validate(const std::string& path = "OnboardConfig") const;
 };
 
 /// The resampling options every reconstruction of the module uses (seed, sample ratio, certainty).

@@ -9,6 +9,8 @@
 #include <string>
 #include <utility>
 
+#include "pipeline/field_check.h"
+
 namespace gmmx::planner {
 
 GlobalFrontierMode parse_global_frontier_mode(const std::string& text) {
@@ -18,21 +20,20 @@ GlobalFrontierMode parse_global_frontier_mode(const std::string& text) {
   throw std::invalid_argument("unknown global frontier mode '" + text + "' (expected off, fallback or always)");
 }
 
-void FrontierMemoryConfig::validate() const {
-  auto fail = [](const std::string& what) { throw std::invalid_argument("FrontierMemoryConfig: " + what); };
-  if (!(std::isfinite(resolution_m) && resolution_m > 0.0)) fail("resolution_m must be positive and finite");
-  if (!(std::isfinite(give_up_radius_m) && give_up_radius_m >= 0.0)) fail("give_up_radius_m must be finite and >= 0");
-  if (give_up_rounds < 1 || give_up_rounds > 60000) fail("give_up_rounds must be in [1, 60000]");
-  if (stall_rounds < 1) fail("stall_rounds must be >= 1");
-  if (!(std::isfinite(stall_progress_m) && stall_progress_m >= 0.0)) fail("stall_progress_m must be finite and >= 0");
-  if (view_give_up_rounds < 0 || view_give_up_rounds > 60000) fail("view_give_up_rounds must be in [0, 60000]");
-  if (!(std::isfinite(view_range_m) && view_range_m > 0.0)) fail("view_range_m must be positive and finite");
-  if (!(std::isfinite(view_half_fov_rad) && view_half_fov_rad >= 0.0 && view_half_fov_rad < 1.5707963))
-    fail("view_half_fov_rad must be in [0, pi/2)");
-  if (!(std::isfinite(wall_cost_factor) && wall_cost_factor >= 1.0)) fail("wall_cost_factor must be finite and >= 1");
-  if (!(std::isfinite(margin_m) && margin_m >= 0.0 && margin_m <= 100.0)) fail("margin_m must be in [0, 100]");
-  if (!(std::isfinite(margin_z_m) && margin_z_m >= 0.0 && margin_z_m <= 100.0)) fail("margin_z_m must be in [0, 100]");
-  if (memory_limit_bytes == 0) fail("memory_limit_bytes must be positive");
+void FrontierMemoryConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.positive("resolution_m", resolution_m);
+  f.non_negative("give_up_radius_m", give_up_radius_m);
+  f.integer("give_up_rounds", give_up_rounds, 1, 60000);
+  f.integer("stall_rounds", stall_rounds, 1);
+  f.non_negative("stall_progress_m", stall_progress_m);
+  f.integer("view_give_up_rounds", view_give_up_rounds, 0, 60000);
+  f.positive("view_range_m", view_range_m);
+  f.in("view_half_fov_rad", view_half_fov_rad, 0.0, {"pi/2", 1.5707963}, "[)");
+  f.in("wall_cost_factor", wall_cost_factor, 1.0, FieldCheck::kInf, "[)");
+  f.in("margin_m", margin_m, 0.0, 100.0);
+  f.in("margin_z_m", margin_z_m, 0.0, 100.0);
+  f.integer("memory_limit_bytes", memory_limit_bytes, std::size_t{1});
 }
 
 namespace {

@@ -98,7 +98,7 @@ struct FrontierMemoryConfig {
   std::size_t memory_limit_bytes = kDefaultMapMemoryLimitBytes;
 
   /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  void validate(const std::string& path = "FrontierMemoryConfig") const;
 };
 
 class FrontierMemory {

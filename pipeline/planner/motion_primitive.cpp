@@ -7,6 +7,9 @@
 
 #include <Eigen/LU>
 
+#include "pipeline/field_check.h"
+#include "pipeline/io/input_limits.h"
+
 namespace gmmx::planner {
 namespace {
 
@@ -167,31 +170,33 @@ std::vector<LibrarySpec> default_libraries() {
   return libs;
 }
 
-void PrimitiveLibraryConfig::validate() const {
-  auto positive = [](double v, const char* name) {
-    if (!std::isfinite(v) || v <= 0.0)
-      throw std::invalid_argument(std::string("PrimitiveLibraryConfig: ") + name + " must be finite and positive");
-  };
-  positive(tau_s, "tau_s");
-  positive(v_max_mps, "v_max_mps");
-  positive(stop_duration_s, "stop_duration_s");
-  if (!std::isfinite(v_x_mps) || v_x_mps < 0.0) throw std::invalid_argument("PrimitiveLibraryConfig: v_x_mps must be >= 0");
-  if (!std::isfinite(v_z_max_mps) || v_z_max_mps < 0.0)
-    throw std::invalid_argument("PrimitiveLibraryConfig: v_z_max_mps must be >= 0");
-  if (!std::isfinite(omega_max_radps) || omega_max_radps < 0.0)
-    throw std::invalid_argument("PrimitiveLibraryConfig: omega_max_radps must be >= 0");
-  if (!std::isfinite(replan_period_s) || replan_period_s < 0.0)
-    throw std::invalid_argument("PrimitiveLibraryConfig: replan_period_s must be >= 0");
-  if (libraries.empty()) throw std::invalid_argument("PrimitiveLibraryConfig: no libraries");
-  for (const auto& lib : libraries) {
-    if (!std::isfinite(lib.duration_factor) || lib.duration_factor <= 0.0)
-      throw std::invalid_argument("PrimitiveLibraryConfig: library " + std::to_string(lib.id) + " duration_factor must be positive");
-    if (lib.n_omega < 1 || lib.n_vz < 1)
-      throw std::invalid_argument("PrimitiveLibraryConfig: library " + std::to_string(lib.id) + " needs n_omega, n_vz >= 1");
-    if (!std::isfinite(lib.x_direction) || std::abs(lib.x_direction) > 1.0)
-      throw std::invalid_argument("PrimitiveLibraryConfig: library " + std::to_string(lib.id) + " x_direction must be in [-1, 1]");
+void LibrarySpec::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  // id: a label (Table I's MPL ID), every value is valid.
+  f.positive("duration_factor", duration_factor);
+  f.in("x_direction", x_direction, -1.0, 1.0);
+  f.integer("n_omega", n_omega, 1);
+  f.integer("n_vz", n_vz, 1);
+}
+
+void PrimitiveLibraryConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.positive("tau_s", tau_s);
+  f.positive("v_max_mps", v_max_mps);
+  f.positive("stop_duration_s", stop_duration_s);
+  f.non_negative("v_x_mps", v_x_mps);
+  f.non_negative("v_z_max_mps", v_z_max_mps);
+  f.non_negative("omega_max_radps", omega_max_radps);
+  f.non_negative("replan_period_s", replan_period_s);
+  if (libraries.empty()) f.fail("libraries", "must hold at least one library");
+  for (std::size_t i = 0; i < libraries.size(); ++i) {
+    const LibrarySpec& lib = libraries[i];
+    const std::string key = FieldCheck::indexed("libraries", static_cast<Eigen::Index>(i));
+    lib.validate(f.key(key));
     if (replan_period_s >= lib.duration_factor * tau_s)
-      throw std::invalid_argument("PrimitiveLibraryConfig: replan_period_s must be shorter than every primitive");
+      f.fail("replan_period_s", "must be shorter than every primitive: " + io::short_number(replan_period_s) +
+                                    " s >= " + key + ".duration_factor x tau_s = " +
+                                    io::short_number(lib.duration_factor * tau_s) + " s");
   }
 }
 

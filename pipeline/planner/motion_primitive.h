@@ -96,6 +96,9 @@ struct LibrarySpec {
   double x_direction = 1.0;      ///< +1: along x_B, -1: along -x_B, 0: v_z only (MPL 5) or turning in place (MPL 6)
   int n_omega = 3;               ///< N_omega: yaw rates evenly spaced over [-Omega_max, Omega_max]
   int n_vz = 5;                  ///< N_z: vertical velocities evenly spaced over [-V_z,max, V_z,max]
+
+  /// Throws std::invalid_argument "path.field: must be RANGE, got VALUE" (pipeline/field_check.h).
+  void validate(const std::string& path = "LibrarySpec") const;
 };
 
 /// Table I of the paper: MPLs 1-4 (v_x for tau and 2 tau, forward and backward, 3 omega x 5 v_z) and
@@ -123,7 +126,7 @@ struct PrimitiveLibraryConfig {
   std::vector<LibrarySpec> libraries = default_libraries();
 
   /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  void validate(const std::string& path = "PrimitiveLibraryConfig") const;
 };
 
 /// The actions of one library, with the V_max bound applied by scaling (v_x, v_z) down to norm V_max

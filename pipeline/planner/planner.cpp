@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <limits>
 #include <string>
 
+#include "pipeline/field_check.h"
+#include "pipeline/io/input_limits.h"
 #include "runtime/timer.h"
 
 namespace gmmx::planner {
@@ -19,30 +22,41 @@ std::string to_string(PlannerObjective objective) {
   return objective == PlannerObjective::NearestFrontier ? "nearest-frontier" : "csqmi";
 }
 
-void PlannerConfig::validate() const {
-  primitives.validate();
-  auto fail = [](const std::string& what) { throw std::invalid_argument("PlannerConfig: " + what); };
+void CsqmiConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.finite("step_m", step_m);  // <= 0: one cell
+  f.positive("noise_sigma_m", noise_sigma_m);
+  // The kernel's band ring (runtime/csqmi.h); <= 0: chosen from noise_sigma_m.
+  f.integer("band_cells", band_cells, std::numeric_limits<int>::min(), rt::kCsqmiMaxBandCells);
+}
+
+void PlannerConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  primitives.validate(f.key("primitives"));
   if (objective != PlannerObjective::Csqmi && objective != PlannerObjective::NearestFrontier)
-    fail("objective must be csqmi or nearest-frontier");
+    f.fail("objective", "must be csqmi or nearest-frontier");
   if (objective == PlannerObjective::NearestFrontier && global_frontiers.mode == GlobalFrontierMode::Off)
-    fail("objective nearest-frontier needs the global frontier memory (global_frontiers.mode is off)");
-  if (!std::isfinite(collision_radius_m) || collision_radius_m < 0.0) fail("collision_radius_m must be finite and >= 0");
-  if (collision_radius_m > 0.0 && !(collision_half_height_m > 0.0 && collision_half_height_m <= collision_radius_m))
-    fail("collision_half_height_m must be in (0, collision_radius_m]");
-  if (!std::isfinite(alpha) || alpha < 0.0) fail("alpha must be finite and >= 0");
-  if (std::isnan(certain_free_log_odds) || std::isnan(certain_occupied_log_odds) ||
-      !(certain_free_log_odds < certain_occupied_log_odds))
-    fail("need certain_free_log_odds < certain_occupied_log_odds");
-  if (beam_elevations < 1 || beam_azimuths < 1) fail("beam_elevations and beam_azimuths must be >= 1");
-  if (!std::isfinite(path_step_cells) || path_step_cells <= 0.0 || path_step_cells > 1.0)
-    fail("path_step_cells must be in (0, 1] so that no cell is skipped");
-  if (!std::isfinite(beam_half_fov_rad) || beam_half_fov_rad < 0.0 || beam_half_fov_rad >= 1.5707963)
-    fail("beam_half_fov_rad must be in [0, pi/2)");
-  global_frontiers.validate();
-  if (!std::isfinite(travel_margin_m) || travel_margin_m < 0.0 || travel_margin_m > 1000.0)
-    fail("travel_margin_m must be in [0, 1000]");
-  if (!std::isfinite(travel_margin_z_m) || travel_margin_z_m < 0.0 || travel_margin_z_m > 1000.0)
-    fail("travel_margin_z_m must be in [0, 1000]");
+    f.fail("objective", "nearest-frontier needs the global frontier memory (global_frontiers.mode is off)");
+  f.non_negative("collision_radius_m", collision_radius_m);
+  if (collision_radius_m > 0.0)
+    f.in("collision_half_height_m", collision_half_height_m, 0.0, {"collision_radius_m", collision_radius_m}, "(]");
+  else
+    f.non_negative("collision_half_height_m", collision_half_height_m);
+  f.non_negative("alpha", alpha);
+  csqmi.validate(f.key("csqmi"));
+  // +-inf are valid clamps (plain CSQMI); NaN is not.
+  if (std::isnan(certain_free_log_odds)) f.fail("certain_free_log_odds", "must be a number or +-inf, got nan");
+  if (std::isnan(certain_occupied_log_odds)) f.fail("certain_occupied_log_odds", "must be a number or +-inf, got nan");
+  if (!(certain_free_log_odds < certain_occupied_log_odds))
+    f.fail("certain_free_log_odds", "must be < certain_occupied_log_odds = " + io::short_number(certain_occupied_log_odds) +
+                                        ", got " + io::short_number(certain_free_log_odds));
+  f.integer("beam_elevations", beam_elevations, 1);
+  f.integer("beam_azimuths", beam_azimuths, 1);
+  f.in("beam_half_fov_rad", beam_half_fov_rad, 0.0, {"pi/2", 1.5707963}, "[)");
+  f.in("path_step_cells", path_step_cells, 0.0, 1.0, "(]");  // <= 1: no cell is skipped
+  f.in("travel_margin_m", travel_margin_m, 0.0, 1000.0);
+  f.in("travel_margin_z_m", travel_margin_z_m, 0.0, 1000.0);
+  global_frontiers.validate(f.key("global_frontiers"));
 }
 
 namespace {

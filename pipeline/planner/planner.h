@@ -8,6 +8,7 @@
 
 #include <limits>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "pipeline/map/grid_view.h"
@@ -27,6 +28,9 @@ struct CsqmiConfig {
   float step_m = 0.0f;         ///< sample spacing along a beam; <= 0: one cell
   float noise_sigma_m = 0.1f;  ///< range noise s: half a 0.2 m cell, the grid's quantisation dominates the VLP-16's 3 cm
   int band_cells = 0;          ///< |j - l| truncation; <= 0: automatic (runtime/csqmi.h)
+
+  /// Throws std::invalid_argument "path.field: must be RANGE, got VALUE" (pipeline/field_check.h).
+  void validate(const std::string& path = "CsqmiConfig") const;
 };
 
 /// What the planner maximises over the feasible candidates.
@@ -93,7 +97,7 @@ struct PlannerConfig {
   FrontierMemoryConfig global_frontiers;
 
   /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  void validate(const std::string& path = "PlannerConfig") const;
   /// z_scale of the safety field: collision_radius_m / collision_half_height_m (1 for a point vehicle).
   double vertical_scale() const { return collision_radius_m > 0.0 ? collision_radius_m / collision_half_height_m : 1.0; }
   /// The CSQMI kernel's parameters: csqmi's sampling, beams of sensor.r_max_m, the certainty clamps.

@@ -8,17 +8,20 @@
 #include <thread>
 #include <utility>
 
+#include "pipeline/field_check.h"
 #include "pipeline/io/input_limits.h"
 #include "runtime/timer.h"
 
 namespace gmmx::replay {
 
-void MapRunConfig::validate() const {
+void MapRunConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  // The run sets onboard.bounds (the planner is off, they only need to be valid).
   onboard::OnboardConfig c = onboard;
   c.bounds = Box{Eigen::Vector3f::Constant(-1.0f), Eigen::Vector3f::Constant(1.0f)};
-  c.validate();
-  if (onboard.mode != onboard::MapMode::Mcg)
-    throw std::invalid_argument("MapRunConfig.onboard.mode must be mcg: gmmx map writes the GMM map");
+  c.validate(f.key("onboard"));
+  if (onboard.mode != onboard::MapMode::Mcg) f.fail("onboard.mode", "must be mcg: gmmx map writes the GMM map");
+  // max_frames (0: all): every value is valid.
 }
 
 namespace {

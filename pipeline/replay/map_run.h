@@ -37,7 +37,7 @@ struct MapRunConfig {
   std::size_t max_frames = 0;
 
   /// Throws std::invalid_argument naming the offending field.
-  void validate() const;
+  void validate(const std::string& path = "MapRunConfig") const;
 };
 
 /// Per-scan time of one stage over the scans in which it ran (nearest-rank percentiles).

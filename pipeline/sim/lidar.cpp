@@ -1,5 +1,6 @@
 #include "pipeline/sim/lidar.h"
 
+#include "pipeline/field_check.h"
 #include "pipeline/io/input_limits.h"
 #include "pipeline/random.h"
 
@@ -15,26 +16,27 @@
 
 namespace gmmx::sim {
 
-void LidarConfig::validate() const {
-  auto bad = [](const std::string& what) { throw std::invalid_argument("LidarConfig: " + what); };
-  if (beams < 1 || beams > 4096) bad("beams must be in 1..4096");
-  if (azimuth_samples < 1 || azimuth_samples > 1 << 20) bad("azimuth_samples must be in 1..2^20");
+void LidarConfig::validate(const std::string& path) const {
+  const FieldCheck f(path);
+  f.integer("beams", beams, 1, 4096);
+  f.integer("azimuth_samples", azimuth_samples, 1, 1 << 20);
   // A scan holds at most input_limits().max_points points (the readers' limit), and rays() is an int.
   const auto rays = static_cast<std::uint64_t>(beams) * static_cast<std::uint64_t>(azimuth_samples);
   if (rays > io::input_limits().max_points)
-    bad(std::to_string(beams) + " beams x " + std::to_string(azimuth_samples) + " azimuth samples = " +
-        std::to_string(rays) + " rays a scan, more than the input limit max_points = " +
-        std::to_string(io::input_limits().max_points));
-  if (!std::isfinite(elevation_min_deg) || !std::isfinite(elevation_max_deg) || elevation_min_deg < -90.0 ||
-      elevation_max_deg > 90.0 || elevation_max_deg < elevation_min_deg)
-    bad("need -90 <= elevation_min_deg <= elevation_max_deg <= 90");
-  if (beams > 1 && elevation_max_deg == elevation_min_deg) bad("several beams need a non-zero vertical field of view");
-  if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) bad("rate_hz must be positive");
-  if (!(max_range_m > 0.0f) || !std::isfinite(max_range_m)) bad("max_range_m must be positive and finite");
-  if (!(min_range_m >= 0.0f) || !(min_range_m < max_range_m)) bad("need 0 <= min_range_m < max_range_m");
+    f.fail("azimuth_samples", std::to_string(beams) + " beams x " + std::to_string(azimuth_samples) +
+                                  " azimuth samples = " + std::to_string(rays) +
+                                  " rays a scan, more than the input limit max_points = " +
+                                  std::to_string(io::input_limits().max_points));
+  f.in("elevation_min_deg", elevation_min_deg, -90.0, 90.0);
+  f.in("elevation_max_deg", elevation_max_deg, {"elevation_min_deg", elevation_min_deg}, 90.0);
+  if (beams > 1 && elevation_max_deg == elevation_min_deg)
+    f.fail("elevation_max_deg", "must exceed elevation_min_deg with several beams (a non-zero vertical field of view)");
+  f.positive("rate_hz", rate_hz);
+  f.positive("max_range_m", max_range_m);
+  f.in("min_range_m", min_range_m, 0.0, {"max_range_m", max_range_m}, "[)");
   // Noise beyond the range itself is meaningless and lets ranges overflow to infinity.
-  if (!(range_noise_std_m >= 0.0f) || !(range_noise_std_m <= max_range_m))
-    bad("range_noise_std_m must be in [0, max_range_m]");
+  f.in("range_noise_std_m", range_noise_std_m, 0.0, {"max_range_m", max_range_m});
+  // seed: every value is valid.
 }
 
 Lidar::Lidar(const LidarConfig& config) : config_(config) {

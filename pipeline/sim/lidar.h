@@ -16,6 +16,7 @@
 // nor no-return; beams with nothing within max_range_m are no-returns.
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -39,7 +40,7 @@ struct LidarConfig {
   TraceMode trace_mode = TraceMode::Packet16;
 
   /// Throws std::invalid_argument naming the bad field.
-  void validate() const;
+  void validate(const std::string& path = "LidarConfig") const;
   int rays() const { return beams * azimuth_samples; }
 };
 

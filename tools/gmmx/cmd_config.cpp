@@ -1,4 +1,4 @@
-// gmmx config --dump COMMAND: the default config of a command as JSON, every key its --config reads.
+// gmmx config --dump COMMAND (explore, map or fit): the default config of a command as JSON, every key its --config reads.
 #include <cstdio>
 #include <memory>
 
@@ -10,13 +10,16 @@ namespace gmmx::cli {
 namespace {
 
 const Command kConfig{
-    "config", "print the default config of explore or fit as JSON (the keys their --config FILE.json reads)",
+    "config", "print the default config of explore, map or fit as JSON (the keys their --config FILE.json reads)",
     [](CLI::App& sub, const Globals&) -> std::function<int()> {
       auto which = std::make_shared<std::string>();
-      sub.add_option("--dump", *which, "the command: explore or fit")->check(CLI::IsMember({"explore", "fit"}))->required();
+      sub.add_option("--dump", *which, "the command: explore, map or fit")
+          ->check(CLI::IsMember({"explore", "map", "fit"}))
+          ->required();
       return [which] {
-        const std::string text =
-            *which == "fit" ? config::dump(config::FitConfig{}) : config::dump(explore::ExplorerConfig{});
+        const std::string text = *which == "fit"   ? config::dump(config::FitConfig{})
+                                 : *which == "map" ? config::dump(replay::MapRunConfig{})
+                                                   : config::dump(explore::ExplorerConfig{});
         std::fputs(text.c_str(), stdout);
         return 0;
       };

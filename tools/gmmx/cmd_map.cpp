@@ -13,6 +13,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "pipeline/config/config_fields.h"
+#include "pipeline/config/config_file.h"
 #include "pipeline/io/point_cloud_io.h"
 #include "pipeline/map/gmm_sampling.h"
 #include "pipeline/map/link.h"
@@ -21,6 +23,7 @@
 #include "pipeline/replay/map_run.h"
 #include "pipeline/sim/file_source.h"
 #include "tools/gmmx/cli.h"
+#include "tools/gmmx/config_option.h"
 #ifdef GMMX_HAVE_ROSBAG
 #include "pipeline/ros/bag_source.h"
 #endif
@@ -140,6 +143,7 @@ void write_outputs(rt::Runtime& runtime, const replay::MapRun& run, const replay
     j["reconstruction"] = write_reconstruction(runtime, map, box, a, sensor, (out / "map.bt").string(), quiet);
   }
   io::write_file_bytes((out / "summary.json").string(), j.dump(2) + "\n");
+  io::write_file_bytes((out / "config.json").string(), config::dump(run.config()));
 }
 
 void print_stage_table(const replay::MapRunSummary& s) {
@@ -182,18 +186,24 @@ const Command kMap{
       sub.add_flag("--realtime", a->realtime,
                    "replay at the recording's rate, dropping frames that arrive while mapping is busy");
       sub.add_option("--max-frames", a->max_frames, "stop after this many frames (0: all)")->capture_default_str();
-      return [a, &globals]() -> int {
+      auto config_file = std::make_shared<ConfigFileOption>(sub);
+      return [a, config_file, &globals]() -> int {
         replay::MapRunConfig cfg;
-        cfg.onboard.seed = a->seed;
-        cfg.onboard.sensor.r_max_m = a->r_max_m;
-        cfg.onboard.mapping.windows = a->windows;
-        cfg.onboard.mapping.components = a->components;
-        if (!a->keyframe_box.empty()) {
+        config_file->load(cfg);
+        const auto given = [&](const char* name) { return config_file->given(name); };
+        if (given("--seed")) cfg.onboard.seed = a->seed;
+        if (given("--r-max")) cfg.onboard.sensor.r_max_m = a->r_max_m;
+        if (given("--windows")) cfg.onboard.mapping.windows = a->windows;
+        if (given("--components")) cfg.onboard.mapping.components = a->components;
+        if (given("--keyframe-box")) {
           const auto v = parse_numbers(a->keyframe_box, 3, "--keyframe-box");
           cfg.onboard.map.keyframe_half_extent_m = Eigen::Vector3d(v[0], v[1], v[2]);
         }
-        cfg.realtime = a->realtime;
-        cfg.max_frames = a->max_frames;
+        if (given("--realtime")) cfg.realtime = a->realtime;
+        if (given("--max-frames")) cfg.max_frames = a->max_frames;
+        if (config_file->dump(cfg)) return 0;
+        a->seed = cfg.onboard.seed;  // the map cloud and map.bt resample with the run's seed
+        a->realtime = cfg.realtime;
         if (!a->box.empty()) parse_box(a->box);  // refused before mapping, not after
         rt::Runtime runtime(globals.runtime_options());
         replay::MapRun run(runtime, cfg);

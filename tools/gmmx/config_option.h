@@ -35,10 +35,12 @@ class ConfigFileOption {
     reapply_given_options();
   }
 
-  /// With --dump-config: writes config as JSON to the file ("-": stdout) and returns true.
+  /// With --dump-config: checks config (its validate(""), the run's own check, so what is written
+  /// runs) and writes it as JSON to the file ("-": stdout); returns true.
   template <class T>
   bool dump(const T& config) const {
     if (dump_.empty()) return false;
+    if constexpr (requires { config.validate(std::string()); }) config.validate("");
     write(config::dump(config));
     return true;
   }
