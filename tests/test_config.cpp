@@ -272,6 +272,17 @@ TEST(ConfigRanges, OutOfRangeValuesAreRejectedNamingTheKeyAndTheRange) {
             "");
 }
 
+// The message of the std::invalid_argument f throws (empty if none).
+template <class F>
+std::string invalid_argument_of(F&& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return {};
+}
+
 // Calls f(path, leaf) for every number of a config (every arithmetic field but bools, Eigen vector
 // components, vector elements, the value of a set optional), by the field lists of config_fields.h.
 template <class T, class F>
@@ -345,11 +356,7 @@ void expect_every_number_checked(T config, const char* name) {
       for_each_number(c, "", poison);
       if (!integer && extreme == 1) break;  // NaN once is enough
       ++variants;
-      try {
-        c.validate("");
-      } catch (const std::invalid_argument& e) {
-        errors.push_back(e.what());
-      }
+      if (std::string e = invalid_argument_of([&] { c.validate(""); }); !e.empty()) errors.push_back(std::move(e));
     }
     if (unconstrained(target)) {
       EXPECT_TRUE(errors.empty()) << name << ": " << target << " accepts every value, but: " << errors.front();
@@ -377,28 +384,12 @@ TEST(ConfigRanges, EveryNumberOfEveryConfigIsChecked) {
 TEST(ConfigRanges, ErrorsNameTheStructOrThePath) {
   SensorModel s;
   s.p_hit = 0.2;
-  EXPECT_THROW(
-      {
-        try {
-          s.validate();
-        } catch (const std::invalid_argument& e) {
-          EXPECT_THAT(e.what(), ::testing::StartsWith("SensorModel.p_hit: must be in (0.5, 1), got 0.2"));
-          throw;
-        }
-      },
-      std::invalid_argument);
+  EXPECT_THAT(invalid_argument_of([&] { s.validate(); }),
+              ::testing::StartsWith("SensorModel.p_hit: must be in (0.5, 1), got 0.2"));
   explore::ExplorerConfig c;
   c.onboard.planner.global_frontiers.stall_rounds = 0;
-  EXPECT_THROW(
-      {
-        try {
-          c.validate();
-        } catch (const std::invalid_argument& e) {
-          EXPECT_THAT(e.what(), ::testing::StartsWith("ExplorerConfig.onboard.planner.global_frontiers.stall_rounds: must be >= 1"));
-          throw;
-        }
-      },
-      std::invalid_argument);
+  EXPECT_THAT(invalid_argument_of([&] { c.validate(); }),
+              ::testing::StartsWith("ExplorerConfig.onboard.planner.global_frontiers.stall_rounds: must be >= 1, got 0"));
 }
 
 // The file's enum names are the command line's: each name parses to the same value both ways.
