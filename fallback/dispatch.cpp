@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 // GMMX_FALLBACK_ISA_LEVELS(X): X(level) for every compiled level (cmake/GmmxIsa.cmake generates it).
 #include "fallback/isa_levels.h"
@@ -156,6 +157,11 @@ void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> gro
 void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
                            float max_range_m, std::vector<std::uint32_t>& marks) {
   active().kernels->raytrace_mark_samples(rays, grid, boxes, max_range_m, marks);
+}
+void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+                                    std::vector<std::uint32_t> barrier, std::span<const std::uint32_t> target,
+                                    std::vector<std::uint32_t>& marks) {
+  active().kernels->raytrace_mark_samples_stopping(rays, grid, max_range_m, std::move(barrier), target, marks);
 }
 rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
                                  const rt::LogOddsParams& params) {

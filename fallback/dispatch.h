@@ -22,7 +22,8 @@
 #define GMMX_FALLBACK_ENTRY_POINTS(X)                              \
   X(em_step) X(em_window_scratch_size) X(em_step_window)           \
   X(kmeans) X(gmm_sample) X(sample_component_range)                \
-  X(raytrace_mark) X(raytrace_mark_samples) X(raytrace_apply)      \
+  X(raytrace_mark) X(raytrace_mark_samples)                        \
+  X(raytrace_mark_samples_stopping) X(raytrace_apply)              \
   X(csqmi_beams) X(ray_box)                                        \
   X(simd_isa) X(simd_float_lanes)
 
