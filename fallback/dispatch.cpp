@@ -150,20 +150,20 @@ void gmm_sample(const rt::SampleBatch& batch, std::span<float> out) { active().k
 void sample_component_range(const rt::SampleBatch& batch, std::size_t m, std::uint32_t j0, std::uint32_t j1, float* out) {
   active().kernels->sample_component_range(batch, m, j0, j1, out);
 }
-void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::RayGrid& grid,
+void raytrace_mark(const rt::RayBatch& batch, std::span<const std::uint32_t> group_begin, const rt::GridSpec& grid,
                    std::span<const rt::CellBox> boxes, float max_range_m, std::vector<std::uint32_t>& marks) {
   active().kernels->raytrace_mark(batch, group_begin, grid, boxes, max_range_m, marks);
 }
-void raytrace_mark_samples(const rt::SampleRays& rays, const rt::RayGrid& grid, std::span<const rt::CellBox> boxes,
+void raytrace_mark_samples(const rt::SampleRays& rays, const rt::GridSpec& grid, std::span<const rt::CellBox> boxes,
                            float max_range_m, std::vector<std::uint32_t>& marks) {
   active().kernels->raytrace_mark_samples(rays, grid, boxes, max_range_m, marks);
 }
-void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::RayGrid& grid, float max_range_m,
+void raytrace_mark_samples_stopping(const rt::SampleRays& rays, const rt::GridSpec& grid, float max_range_m,
                                     std::vector<std::uint32_t> barrier, std::span<const std::uint32_t> target,
                                     std::vector<std::uint32_t>& marks) {
   active().kernels->raytrace_mark_samples_stopping(rays, grid, max_range_m, std::move(barrier), target, marks);
 }
-rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::RayGrid& grid, rt::RayGridArrays arrays,
+rt::RaytraceStats raytrace_apply(std::span<const std::uint32_t> marks, const rt::GridSpec& grid, rt::RayGridArrays arrays,
                                  const rt::LogOddsParams& params) {
   return active().kernels->raytrace_apply(marks, grid, arrays, params);
 }
