@@ -34,6 +34,7 @@ set(GMMX_FUZZ_SANITIZE -fsanitize=address,undefined -fno-sanitize-recover=all -f
 
 # The decoders and what they call, nothing that needs a device, Embree or TBB at run time.
 add_library(gmmx_decoders STATIC
+  ${GMMX_ROOT}/pipeline/field_check.cpp
   ${GMMX_ROOT}/pipeline/io/input_limits.cpp
   ${GMMX_ROOT}/pipeline/io/text_fields.cpp
   ${GMMX_ROOT}/pipeline/io/ply_format.cpp
