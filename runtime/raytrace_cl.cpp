@@ -50,12 +50,14 @@ void raytrace_buffers(ClContext& ctx, const cl::Buffer& origins, const cl::Buffe
     cl::Buffer groups = read_only(ctx, gb, gb_size * sizeof(std::uint32_t));
     cl::Buffer box_buf = read_only(ctx, box_ints.data(), box_ints.size() * sizeof(cl_int));
     cl::Buffer mask(c, CL_MEM_READ_WRITE, words * sizeof(cl_uint));
+    // Plain walks read neither mask: one one-word buffer stands in for both.
     const cl_uint none = 0;
+    const cl::Buffer unused = stop && !stop->target.empty() ? cl::Buffer() : read_only(ctx, &none, sizeof none);
     cl::Buffer barrier = stop ? cl::Buffer(c, CL_MEM_READ_WRITE | CL_MEM_COPY_HOST_PTR, words * sizeof(cl_uint),
                                            const_cast<std::uint32_t*>(stop->barrier.data()))
-                              : read_only(ctx, &none, sizeof none);
+                              : unused;
     cl::Buffer target = stop && !stop->target.empty() ? read_only(ctx, stop->target.data(), words * sizeof(cl_uint))
-                                                      : read_only(ctx, &none, sizeof none);
+                                                      : unused;
     const cl_int stop_mode = stop == nullptr ? 0 : (stop->target.empty() ? 1 : 2);
 
     int a = 0;
